@@ -42,16 +42,18 @@ def shared_data() -> Path:
 
 
 class OpenSimProcess:
-    """Runs functions of ``tests/osim_reference.py`` in a spawned process that imports opensim."""
+    """Runs reference functions in a spawned process that imports opensim.
+
+    ``osim.run(fn, *args)`` calls ``fn(*args)`` in that process and returns its result. ``fn`` must be
+    a module-level function of a module under ``tests/`` (e.g. ``tests/osim_reference.py``) that does
+    not import casadi; arguments and results must pickle (plain Python and NumPy).
+    """
 
     def __init__(self):
         ctx = multiprocessing.get_context("spawn")
         self._pool = concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=ctx)
 
-    def run(self, name: str, *args, **kwargs):
-        from tests import osim_reference
-
-        fn = getattr(osim_reference, name)
+    def run(self, fn, *args, **kwargs):
         return self._pool.submit(fn, *args, **kwargs).result()
 
     def close(self):

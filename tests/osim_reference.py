@@ -22,3 +22,8 @@ def _opensim():
 
 def version() -> str:
     return _opensim().GetVersion()
+
+
+def opensim_module():
+    """The opensim module, logging quiet and no ``opensim.log`` file. Use in reference functions."""
+    return _opensim()
