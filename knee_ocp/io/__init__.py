@@ -1,1 +1,17 @@
-"""knee_ocp.io"""
+"""Reading OpenSim files: storage tables, markers, external loads, tool setups; OpenSim's filtering.
+
+Nothing here imports opensim or casadi.
+"""
+
+from knee_ocp.io.storage import Table, read_mot, read_sto, write_sto
+from knee_ocp.io.trc import MarkerTable, read_trc, write_trc
+
+__all__ = [
+    "MarkerTable",
+    "Table",
+    "read_mot",
+    "read_sto",
+    "read_trc",
+    "write_sto",
+    "write_trc",
+]

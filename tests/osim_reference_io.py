@@ -1,0 +1,160 @@
+"""OpenSim reference computations for the knee_ocp.io tests (run in the spawned OpenSim process).
+
+Each function takes and returns plain Python / NumPy so that it pickles across the process
+boundary. Nothing here imports knee_ocp.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _osim():
+    from tests.osim_reference import opensim_module
+
+    return opensim_module()
+
+
+# ------------------------------------------------------------------- tables
+def read_table(path: str) -> dict:
+    """A storage file as OpenSim 4's TimeSeriesTable reads it."""
+    osim = _osim()
+    table = osim.TimeSeriesTable(path)
+    keys = list(table.getTableMetaDataKeys())
+    return {
+        "time": np.array(table.getIndependentColumn()),
+        "labels": list(table.getColumnLabels()),
+        "data": table.getMatrix().to_numpy().copy(),
+        "in_degrees": table.getTableMetaDataAsString("inDegrees") if "inDegrees" in keys else None,
+    }
+
+
+def read_storage(path: str) -> dict:
+    """A storage file as the tools' reader (``opensim.Storage``) reads it."""
+    osim = _osim()
+    store = osim.Storage(path)
+    n = store.getSize()
+    labels = [store.getColumnLabels().get(i) for i in range(store.getColumnLabels().getSize())]
+    time = np.array([store.getStateVector(i).getTime() for i in range(n)])
+    data = np.array(
+        [[store.getStateVector(i).getData().get(j) for j in range(len(labels) - 1)] for i in range(n)]
+    )
+    return {"time": time, "labels": labels[1:], "data": data, "in_degrees": store.isInDegrees()}
+
+
+def read_markers(path: str) -> dict:
+    """A ``.trc`` file as OpenSim's TRC reader reads it: positions (n, m, 3) in file units."""
+    osim = _osim()
+    table = osim.TimeSeriesTableVec3(path)
+    flattened = table.flatten()  # keep the table alive while its matrix is read
+    flat = flattened.getMatrix().to_numpy().copy()
+    n, m = table.getNumRows(), table.getNumColumns()
+    return {
+        "time": np.array(table.getIndependentColumn()),
+        "names": list(table.getColumnLabels()),
+        "positions": flat.reshape(n, m, 3),
+        "units": table.getTableMetaDataAsString("Units"),
+    }
+
+
+# ---------------------------------------------------------------- filtering
+def storage_padded_filtered(path: str, cutoff_hz: float, pad: bool = True) -> dict:
+    """``Storage.pad(n/2)`` then ``Storage.lowpassIIR(cutoff)``, as the tools do."""
+    osim = _osim()
+    store = osim.Storage(path)
+    if pad:
+        store.pad(store.getSize() // 2)
+    if cutoff_hz is not None:
+        store.lowpassIIR(cutoff_hz)
+    return _storage_arrays(store)
+
+
+def _storage_arrays(store) -> dict:
+    n = store.getSize()
+    m = store.getColumnLabels().getSize() - 1
+    time = np.array([store.getStateVector(i).getTime() for i in range(n)])
+    data = np.array([[store.getStateVector(i).getData().get(j) for j in range(m)] for i in range(n)])
+    return {"time": time, "data": data}
+
+
+def gcvspline_evaluate(path: str, cutoff_hz, times, columns, max_deriv: int = 2) -> dict:
+    """OpenSim's coordinate splines: pad + lowpassIIR (if cutoff >= 0), GCVSplineSet(5, storage).
+
+    Returns ``values[d]`` of shape (len(times), len(columns)) for derivative orders 0..max_deriv,
+    with the storage's own row times (``grid``) for reference.
+    """
+    osim = _osim()
+    store = osim.Storage(path)
+    if cutoff_hz is not None and cutoff_hz >= 0:
+        store.pad(store.getSize() // 2)
+        store.lowpassIIR(cutoff_hz)
+    splines = osim.GCVSplineSet(5, store)
+    labels = [store.getColumnLabels().get(i) for i in range(1, store.getColumnLabels().getSize())]
+    index = [labels.index(c) for c in columns]
+    out = {}
+    for d in range(max_deriv + 1):
+        out[d] = np.array([[splines.evaluate(j, d, float(t)) for j in index] for t in times])
+    out["grid"] = _storage_arrays(store)["time"]
+    return out
+
+
+def gcvspline_fit(time, values, degree: int, times, max_deriv: int) -> dict:
+    """A single GCVSpline of ``degree`` (error variance 0) through (time, values)."""
+    osim = _osim()
+    spline = osim.GCVSpline(degree, len(time), np.asarray(time, float), np.asarray(values, float))
+    out = {}
+    for d in range(max_deriv + 1):
+        if d == 0:
+            out[d] = np.array([spline.calcValue(osim.Vector(1, float(t))) for t in times])
+        else:
+            comps = osim.StdVectorInt([0] * d)
+            out[d] = np.array([spline.calcDerivative(comps, osim.Vector(1, float(t))) for t in times])
+    return out
+
+
+def analyze_tool_speeds(path: str, cutoff_hz, columns, times) -> dict:
+    """AnalyzeTool's kinematics: u from the q splines at the storage rows, then d/dt of a spline
+    fitted to those u samples (what StaticOptimization uses as accelerations)."""
+    osim = _osim()
+    store = osim.Storage(path)
+    if cutoff_hz is not None and cutoff_hz >= 0:
+        store.pad(store.getSize() // 2)
+        store.lowpassIIR(cutoff_hz)
+    q_splines = osim.GCVSplineSet(5, store)
+    u_store = q_splines.constructStorage(1)
+    u_splines = osim.GCVSplineSet(5, u_store)
+    labels = [store.getColumnLabels().get(i) for i in range(1, store.getColumnLabels().getSize())]
+    index = [labels.index(c) for c in columns]
+    return {
+        "u": np.array([[q_splines.evaluate(j, 1, float(t)) for j in index] for t in times]),
+        "udot": np.array([[u_splines.evaluate(j, 1, float(t)) for j in index] for t in times]),
+    }
+
+
+# ----------------------------------------------------------- external loads
+def external_force_values(model_path: str, loads_path: str, times) -> dict:
+    """Force, point and torque of each ExternalForce at ``times``, in their own frames."""
+    osim = _osim()
+    model = osim.Model(model_path)
+    loads = osim.ExternalLoads(loads_path, True)
+    out = {}
+    for i in range(loads.getSize()):
+        force = loads.get(i)
+        force_copy = force.clone()
+        model.addForce(force_copy)
+    model.initSystem()
+    for i in range(loads.getSize()):
+        name = loads.get(i).getName()
+        ext = osim.ExternalForce.safeDownCast(model.getForceSet().get(name))
+        rows = {"force": [], "point": [], "torque": []}
+        for t in times:
+            t = float(t)
+            rows["force"].append(_vec3(ext.getForceAtTime(t)) if ext.appliesForce() else [0.0] * 3)
+            rows["point"].append(_vec3(ext.getPointAtTime(t)) if ext.specifiesPoint() else [0.0] * 3)
+            rows["torque"].append(_vec3(ext.getTorqueAtTime(t)) if ext.appliesTorque() else [0.0] * 3)
+        out[name] = {k: np.array(v) for k, v in rows.items()}
+    return out
+
+
+def _vec3(v) -> list:
+    return [v.get(0), v.get(1), v.get(2)]
