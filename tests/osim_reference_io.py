@@ -99,17 +99,19 @@ def gcvspline_evaluate(path: str, cutoff_hz, times, columns, max_deriv: int = 2)
 
 
 def gcvspline_fit(time, values, degree: int, times, max_deriv: int) -> dict:
-    """A single GCVSpline of ``degree`` (error variance 0) through (time, values)."""
+    """A single GCVSpline of ``degree`` (error variance 0) through (time, values), built by
+    ``GCVSplineSet(degree, storage)`` from a storage file written here."""
+    import tempfile
+    from pathlib import Path
+
     osim = _osim()
-    spline = osim.GCVSpline(degree, len(time), np.asarray(time, float), np.asarray(values, float))
-    out = {}
-    for d in range(max_deriv + 1):
-        if d == 0:
-            out[d] = np.array([spline.calcValue(osim.Vector(1, float(t))) for t in times])
-        else:
-            comps = osim.StdVectorInt([0] * d)
-            out[d] = np.array([spline.calcDerivative(comps, osim.Vector(1, float(t))) for t in times])
-    return out
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "xy.sto"
+        rows = "".join(f"{float(t)!r}\t{float(v)!r}\n" for t, v in zip(time, values))
+        path.write_text(f"xy\nversion=1\nnRows={len(time)}\nnColumns=2\ninDegrees=no\nendheader\ntime\ty\n{rows}")
+        store = osim.Storage(str(path))
+    splines = osim.GCVSplineSet(degree, store)
+    return {d: np.array([splines.evaluate(0, d, float(t)) for t in times]) for d in range(max_deriv + 1)}
 
 
 def analyze_tool_speeds(path: str, cutoff_hz, columns, times) -> dict:

@@ -3,15 +3,19 @@
 Nothing here imports opensim or casadi.
 """
 
+from knee_ocp.io.filtering import NaturalSpline, SmoothedCoordinates, smooth_coordinates
 from knee_ocp.io.storage import Table, read_mot, read_sto, write_sto
 from knee_ocp.io.trc import MarkerTable, read_trc, write_trc
 
 __all__ = [
     "MarkerTable",
+    "NaturalSpline",
+    "SmoothedCoordinates",
     "Table",
     "read_mot",
     "read_sto",
     "read_trc",
+    "smooth_coordinates",
     "write_sto",
     "write_trc",
 ]
