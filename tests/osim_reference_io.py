@@ -134,20 +134,25 @@ def analyze_tool_speeds(path: str, cutoff_hz, columns, times) -> dict:
 
 
 # ----------------------------------------------------------- external loads
-def external_force_values(model_path: str, loads_path: str, times) -> dict:
-    """Force, point and torque of each ExternalForce at ``times``, in their own frames."""
+def external_force_values(loads_path: str, bodies, times) -> dict:
+    """Force, point and torque of each ExternalForce at ``times``, in their own frames.
+
+    The loads are added to a minimal model holding one free body per name in ``bodies`` (the
+    values asked for do not depend on the model's kinematics).
+    """
     osim = _osim()
-    model = osim.Model(model_path)
+    model = osim.Model()
+    for name in bodies:
+        body = osim.Body(name, 1.0, osim.Vec3(0), osim.Inertia(1, 1, 1))
+        model.addBody(body)
+        model.addJoint(osim.FreeJoint(name + "_free", model.getGround(), body))
     loads = osim.ExternalLoads(loads_path, True)
-    out = {}
-    for i in range(loads.getSize()):
-        force = loads.get(i)
-        force_copy = force.clone()
-        model.addForce(force_copy)
+    names = [loads.get(i).getName() for i in range(loads.getSize())]
+    model.addModelComponent(loads)
     model.initSystem()
-    for i in range(loads.getSize()):
-        name = loads.get(i).getName()
-        ext = osim.ExternalForce.safeDownCast(model.getForceSet().get(name))
+    out = {}
+    for i, name in enumerate(names):
+        ext = loads.get(i)
         rows = {"force": [], "point": [], "torque": []}
         for t in times:
             t = float(t)
@@ -160,3 +165,44 @@ def external_force_values(model_path: str, loads_path: str, times) -> dict:
 
 def _vec3(v) -> list:
     return [v.get(0), v.get(1), v.get(2)]
+
+
+# ------------------------------------------------------------------- setups
+def setup_values(path: str) -> dict:
+    """What OpenSim's own tool classes read from a setup file."""
+    osim = _osim()
+    text = open(path, encoding="utf-8", errors="replace").read()
+    if "<InverseDynamicsTool" in text:
+        tool = osim.InverseDynamicsTool(path)
+        excluded = tool.getPropertyByName("forces_to_exclude").toString().strip("()").split()
+        return {
+            "tool": "InverseDynamicsTool",
+            "name": tool.getName(),
+            "model_file": tool.getModelFileName(),
+            "coordinates_file": tool.getCoordinatesFileName(),
+            "external_loads_file": tool.getExternalLoadsFileName(),
+            "lowpass": tool.getLowpassCutoffFrequency(),
+            "time_range": (tool.getStartTime(), tool.getEndTime()),
+            "forces_to_exclude": excluded,
+            "results_directory": tool.getResultsDir(),
+            "output_gen_force_file": tool.getOutputGenForceFileName(),
+        }
+    tool = osim.AnalyzeTool(path, False)
+    analyses = tool.getAnalysisSet()
+    return {
+        "tool": "AnalyzeTool",
+        "name": tool.getName(),
+        "model_file": tool.getModelFilename(),
+        "coordinates_file": tool.getCoordinatesFileName(),
+        "external_loads_file": tool.getExternalLoadsFileName(),
+        "lowpass": tool.getLowpassCutoffFrequency(),
+        "time_range": (tool.getInitialTime(), tool.getFinalTime()),
+        "results_directory": tool.getResultsDir(),
+        "replace_force_set": tool.getReplaceForceSet(),
+        "force_set_files": [tool.getForceSetFiles().get(i) for i in range(tool.getForceSetFiles().getSize())],
+        "analyses": [
+            (analyses.get(i).getConcreteClassName(), analyses.get(i).getName(), analyses.get(i).getOn(),
+             analyses.get(i).getStartTime(), analyses.get(i).getEndTime())
+            for i in range(analyses.getSize())
+        ],
+    }
