@@ -206,3 +206,25 @@ def setup_values(path: str) -> dict:
             for i in range(analyses.getSize())
         ],
     }
+
+
+def inverse_dynamics_times(model_path: str, coordinates_path: str, cutoff_hz: float, t0: float, t1: float,
+                           results_dir: str) -> np.ndarray:
+    """Row times of the generalized forces InverseDynamicsTool writes (muscles excluded)."""
+    osim = _osim()
+    tool = osim.InverseDynamicsTool()
+    model = osim.Model(model_path)  # the tool keeps a raw pointer: keep the model alive
+    tool.setModel(model)
+    tool.setCoordinatesFileName(coordinates_path)
+    tool.setLowpassCutoffFrequency(cutoff_hz)
+    tool.setStartTime(t0)
+    tool.setEndTime(t1)
+    tool.setResultsDir(results_dir)
+    tool.setOutputGenForceFileName("id.sto")
+    excluded = osim.ArrayStr()
+    excluded.append("Muscles")
+    tool.setExcludedForces(excluded)
+    tool.run()
+    times = np.array(osim.TimeSeriesTable(results_dir + "/id.sto").getIndependentColumn())
+    del tool, model
+    return times

@@ -106,6 +106,18 @@ def test_natural_spline_matches_a_single_gcvspline(osim, degree):
         assert_close_to_peak(spline(times, d), theirs[d], TOL[d], f"degree {degree}, derivative {d}")
 
 
+@pytest.mark.shared_data
+@pytest.mark.opensim
+@pytest.mark.parametrize("cutoff", [6.0, -1.0])
+def test_frame_times_are_the_rows_inverse_dynamics_tool_reports(shared_data, osim, tmp_path, cutoff):
+    gait = shared_data / "opensim-models/Pipelines/Gait2392_Simbody"
+    table = read_sto(gait / IK_2392.split("/")[-1])
+    smooth = smooth_coordinates(table.time, table.data, cutoff)
+    theirs = osim.run(ref.inverse_dynamics_times, str(gait / "OutputReference/subject01_simbody.osim"),
+                      str(gait / "subject01_walk1_ik.mot"), cutoff, 0.4, 1.6, str(tmp_path))
+    np.testing.assert_allclose(smooth.frame_times(0.4, 1.6), theirs, rtol=0, atol=1e-12)
+
+
 # ----------------------------------------------------------------- analytic cases
 def test_filter_is_the_standard_digital_butterworth():
     dt, fc = 0.01, 6.0
