@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from knee_ocp.errors import InputError
-from knee_ocp.io import read_external_loads, read_sto, write_sto
+from knee_ocp.io import read_external_loads, write_sto
 from tests import osim_reference_io as ref
 
 GAIT = "opensim-models/Pipelines/Gait2392_Simbody"

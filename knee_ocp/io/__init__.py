@@ -3,7 +3,12 @@
 Nothing here imports opensim or casadi.
 """
 
-from knee_ocp.io.external_loads import ExternalForceSpec, ExternalForceValues, ExternalLoads, read_external_loads
+from knee_ocp.io.external_loads import (
+    ExternalForceSpec,
+    ExternalForceValues,
+    ExternalLoads,
+    read_external_loads,
+)
 from knee_ocp.io.filtering import NaturalSpline, SmoothedCoordinates, smooth_coordinates
 from knee_ocp.io.setup import (
     AnalysisSpec,
