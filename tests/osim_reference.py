@@ -129,3 +129,23 @@ def muscle_geometry(model_path, names, poses, moment_coordinates):
                 arms[k, i, j] = m.computeMomentArm(state, cs.get(c))
     names_out = [muscles.get(i).getName() for i in range(muscles.getSize())]
     return names_out, lengths, arms
+
+
+def run_inverse_dynamics_tool(setup_path, results_dir):
+    """Run OpenSim's InverseDynamicsTool on a setup, output into ``results_dir``; returns
+    (labels, time, values, seconds)."""
+    import time
+    from pathlib import Path
+
+    osim = _opensim()
+    tool = osim.InverseDynamicsTool(str(setup_path))
+    tool.setResultsDir(str(results_dir))
+    start = time.perf_counter()
+    tool.run()
+    seconds = time.perf_counter() - start
+    name = tool.getOutputGenForceFileName()
+    table = osim.TimeSeriesTable(str(Path(results_dir) / name))
+    labels = list(table.getColumnLabels())
+    t = np.array(table.getIndependentColumn())
+    values = table.getMatrix().to_numpy()
+    return labels, t, values, seconds

@@ -82,6 +82,9 @@ class Model:
         self.independent_names = tuple(self.coordinate_names[i] for i in self.independent)
         self.n_independent = len(self.independent)
         self.unsupported = tuple(spec.unsupported)
+        # OpenSim's multibody tree order (bodies by level from ground, joints in file order within a
+        # level): the column order of its InverseDynamicsTool output. spec.joints is in that order.
+        self.tree_order = tuple(self._cindex[c] for j in spec.joints for c in j.coordinates)
         self._build_pinocchio(spec)
         self.markers = tuple(spec.markers)
         self.marker_names = tuple(m.name for m in spec.markers)

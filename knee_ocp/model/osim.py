@@ -126,6 +126,9 @@ class _Reader:
         else:
             v = np.array([float(_xml.child_text(elem, f"inertia_{k}", "0") or 0)
                           for k in ("xx", "yy", "zz", "xy", "xz", "yz")])
+            # OpenSim 4 converts a 3.x body's inertia_xx.. into <inertia> through text with 6
+            # significant digits; reproduce it so that dynamics equal OpenSim's on the same file.
+            v = np.array([float(f"{x:g}") for x in v])
         xx, yy, zz, xy, xz, yz = v
         inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
         if mass < 0 or not np.isfinite(mass):

@@ -131,7 +131,7 @@ def parse_geometry_path(elem, muscle: str, reader) -> GeometryPathSpec:
 @dataclass
 class _MuscleWraps:
     muscle: int
-    wraps: list  # (wrap object, joint id, placement of wrap frame in joint frame (R, p), PathWrapSpec)
+    wraps: list  # (PathWrap, joint id, placement of the wrap frame in the joint frame (R, p))
 
 
 @dataclass
@@ -145,6 +145,7 @@ class PathSet:
     point_kind: np.ndarray  # (P,)
     conditional: list  # (point index, coordinate index, lo, hi)
     moving: list  # (point index, R (3,3), p (3,) of the body in the joint frame, fns, coordinate indices)
+    first_point: np.ndarray | None = None  # (n_muscles,) index of each muscle's first point
     wrapped: dict = field(default_factory=dict)  # muscle index -> _MuscleWraps
     support: np.ndarray | None = None  # (njoints, nv) True where a DOF moves the joint
 
@@ -176,11 +177,13 @@ def build_paths(model, specs: list[GeometryPathSpec], wrap_objects) -> PathSet:
                 if w.wrap_object not in wraps_by_name:
                     raise InputError(f"muscle {spec.muscle!r} wraps over {w.wrap_object!r}, which no body has",
                                      path=model.source, fix="check the PathWrap's wrap_object name")
+                from knee_ocp.muscles.wrapping import PathWrap
+
                 obj = wraps_by_name[w.wrap_object]
                 jid, bx = model.body_placement[obj.body]
                 r = bx.rotation @ np.asarray(obj.rotation, float)
                 p = bx.rotation @ np.asarray(obj.translation, float) + bx.translation
-                items.append((obj, jid, (r, p), w))
+                items.append((PathWrap(obj, w.range, w.method), jid, (r, p)))
             wrapped[m] = _MuscleWraps(m, items)
     nj = model.pinocchio.njoints
     support = np.zeros((nj, model.nv), dtype=bool)
@@ -189,8 +192,10 @@ def build_paths(model, specs: list[GeometryPathSpec], wrap_objects) -> PathSet:
             if k > 0:
                 i = model.pinocchio.joints[k].idx_v
                 support[j, i:i + model.pinocchio.joints[k].nv] = True
-    return PathSet(len(specs), np.array(pm, int), np.array(pj, int), np.array(pl, float).reshape(-1, 3),
-                   np.array(pk, int), cond, mov, wrapped, support)
+    pm = np.array(pm, int)
+    first = np.searchsorted(pm, np.arange(len(specs)))
+    return PathSet(len(specs), pm, np.array(pj, int), np.array(pl, float).reshape(-1, 3),
+                   np.array(pk, int), cond, mov, first, wrapped, support)
 
 
 @dataclass
@@ -264,7 +269,7 @@ def compute_paths(model, data, qc, derivatives: bool = True, keep_vertices: bool
         seg_ok.append(np.ones(plain.sum(), dtype=bool))
     for m, mw in ps.wrapped.items():
         sel = np.flatnonzero(active & (ps.point_muscle == m))
-        res = _wrap_muscle(mw, world[sel], rot, pos)
+        res = _wrap_muscle(mw, world[sel], sel - ps.first_point[m], rot, pos)
         v_world.append(res.vertices)
         v_joint.append(np.array([ps.point_joint[sel[i]] if kind == "point" else mw.wraps[i][1]
                                  for kind, i in res.owners], int))
@@ -322,13 +327,11 @@ def compute_paths(model, data, qc, derivatives: bool = True, keep_vertices: bool
     return result
 
 
-def _wrap_muscle(mw: _MuscleWraps, points, rot, pos):
+def _wrap_muscle(mw: _MuscleWraps, points, point_indices, rot, pos):
     from knee_ocp.muscles.wrapping import apply_wraps
 
-    wraps = []
-    for obj, jid, (r, p), w in mw.wraps:
-        wraps.append((obj, (rot[jid] @ r, rot[jid] @ p + pos[jid]), w.range, w.method))
-    return apply_wraps(points, wraps)
+    wraps = [(path_wrap, (rot[jid] @ r, rot[jid] @ p + pos[jid])) for path_wrap, jid, (r, p) in mw.wraps]
+    return apply_wraps(points, wraps, point_indices=point_indices)
 
 
 def muscle_lengths(model, data, qc) -> np.ndarray:
