@@ -1,0 +1,858 @@
+"""Muscle-path wrapping over cylinders, spheres, ellipsoids and tori, as OpenSim does it.
+
+The aim is OpenSim's answer, not the shortest path in general: the same side of the obstacle, the
+same quadrant rules, the same decision that a wrap is inactive, the same path segment chosen and the
+same iteration when several wraps act on one path. Everything here is plain NumPy.
+
+Two levels:
+
+- ``obj.wrap_segment(p, s)`` wraps one straight segment ``p -> s`` (both in the wrap object's own
+  frame) over one object and returns a :class:`WrapResult` (tangent points ``t1, t2``, surface
+  length, surface points for display).
+- :func:`apply_wraps` runs OpenSim's ``GeometryPath::applyWrapObjects`` on a whole path: given the
+  active path points in ground and the wraps with their placements in ground, it inserts the tangent
+  points in the path and returns a :class:`WrappedPath` (vertices, who owns each vertex, length).
+
+Frames. A wrap object is placed in its body ``B`` by ``rotation`` and ``translation`` (OpenSim's
+``xyz_body_rotation``, body-fixed X-Y-Z Euler angles in rad, and ``translation`` in m): a point
+``x_W`` in the wrap frame is ``rotation @ x_W + translation`` in ``B``. :func:`apply_wraps` takes the
+wrap frame in ground, ``oMw = (R, p)``, i.e. ``oMb`` composed with that placement.
+
+Facts about OpenSim 4.x that this module reproduces (each is tested against OpenSim itself):
+
+- Quadrant ``"+x"`` etc. gives a wrap axis and sign; a coordinate ``c`` is on the active side when
+  ``sign(c) == sign`` with ``sign(0) = +1``.
+- Cylinder: the axis is the wrap frame's z axis. The line/axis intersection test uses the infinite
+  axis; ``length`` only enters at the end, where the wrap is dropped when *both* tangent points lie
+  beyond ``length / 2`` from the centre. An unconstrained cylinder (quadrant ``"all"``) wraps only
+  when the segment passes within ``radius`` of the axis between its end points. A constrained one
+  also wraps when the end points are on opposite sides of the quadrant plane and the segment's
+  point nearest the axis is on the inactive side, and it always wraps when both end points are on
+  the inactive side. An end point within ``radius`` of the axis means "inside": no wrap.
+- When a path has a single PathWrap, the cylinder's tangent points are the analytic ones; with two
+  or more PathWraps OpenSim slides them along the axis until the helix is tangent to within 0.1 deg.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+from knee_ocp.errors import InputError
+
+__all__ = [
+    "PathWrap",
+    "WrapCylinder",
+    "WrapEllipsoid",
+    "WrapObject",
+    "WrapResult",
+    "WrapSphere",
+    "WrapStatus",
+    "WrapTorus",
+    "WrappedPath",
+    "apply_wraps",
+    "body_fixed_xyz",
+    "parse_path_wrap",
+    "parse_wrap_object",
+]
+
+METHODS = ("hybrid", "midpoint", "axial")
+
+_QUADRANTS = {
+    "-x": (0, -1), "x": (0, 1), "+x": (0, 1),
+    "-y": (1, -1), "y": (1, 1), "+y": (1, 1),
+    "-z": (2, -1), "z": (2, 1), "+z": (2, 1),
+    "all": (0, 0), "unassigned": (0, 0),
+}  # fmt: skip
+
+_E_Z = np.array([0.0, 0.0, 1.0])
+_MAX_PATH_ITERATIONS = 8  # OpenSim iterates at most 8 times over the wraps of a path
+
+
+class WrapStatus(enum.IntEnum):
+    """Outcome of wrapping one segment, numbered as OpenSim's ``WrapObject::WrapAction``."""
+
+    NO_WRAP = 0
+    INSIDE = 1  # an end point is inside the object
+    WRAPPED = 2  # wraps, but another segment of the path may wrap with a smaller length change
+    MANDATORY = 3  # the segment passes through the object: this segment must wrap
+
+
+@dataclass(frozen=True, eq=False)
+class WrapResult:
+    """One straight segment wrapped over one object, in the wrap object's frame.
+
+    Attributes
+    ----------
+    status : WrapStatus
+    t1, t2 : (3,) float, m
+        Tangent points: the path leaves the straight line from ``p`` at ``t1``, follows the surface,
+        and leaves the surface at ``t2`` towards ``s``. NaN when the segment does not wrap.
+    surface_length : float, m
+        Length on the surface from ``t1`` to ``t2`` (0 when it does not wrap).
+    surface_points : (k, 3) float, m
+        Points along the surface path, for display.
+    """
+
+    status: WrapStatus
+    t1: np.ndarray
+    t2: np.ndarray
+    surface_length: float
+    surface_points: np.ndarray
+
+    @property
+    def wraps(self) -> bool:
+        """Whether OpenSim inserts this wrap in the path."""
+        return self.status >= WrapStatus.WRAPPED and len(self.surface_points) > 0
+
+    @staticmethod
+    def none(status: WrapStatus = WrapStatus.NO_WRAP) -> WrapResult:
+        nan = np.full(3, np.nan)
+        return WrapResult(status, nan, nan.copy(), 0.0, np.zeros((0, 3)))
+
+
+# --------------------------------------------------------------------------------------------------
+# Small geometry helpers (OpenSim's conventions for degenerate cases)
+# --------------------------------------------------------------------------------------------------
+
+
+def _sign(x: float) -> int:
+    return 1 if x >= 0.0 else -1
+
+
+def _acos(x: float) -> float:
+    """arccos that, like C's ``acos``, is NaN just outside [-1, 1] instead of raising."""
+    return math.acos(x) if -1.0 <= x <= 1.0 else math.nan
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.sqrt(float(v @ v))
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(v / |v|, |v|)``, or ``(0, 0)`` for a zero vector."""
+    n = _norm(v)
+    return (v / n, n) if n > 0.0 else (np.zeros(3), 0.0)
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    return _acos(float(u @ v) / (_norm(u) * _norm(v)))
+
+
+def _closest_on_line(x: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Point of the line ``origin + t * direction`` nearest ``x`` (``origin`` if direction is 0)."""
+    d, _ = _unit(direction)
+    return origin + float((x - origin) @ d) * d
+
+
+def _closest_between_lines(p1, p2, p3, p4):
+    """Nearest points of the infinite lines p1-p2 and p3-p4.
+
+    Returns ``(q1, s, q2, t)``: ``q1 = p1 + s (p2 - p1)`` and ``q2 = p3 + t (p4 - p3)``; all NaN when
+    the lines are parallel (OpenSim's |u x v|^2 <= 2e-13 test, on unit directions).
+    """
+    u, n1 = _unit(p2 - p1)
+    v, n2 = _unit(p4 - p3)
+    c = _cross(u, v)
+    denom = float(c @ c)
+    if denom <= 2e-13:
+        nan3 = np.full(3, np.nan)
+        return nan3, math.nan, nan3, math.nan
+    w = p3 - p1
+    t = float(w @ _cross(u, c)) / denom
+    s = float(w @ _cross(v, c)) / denom
+    return p1 + s * u, s / n1, p3 + t * v, t / n2
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate ``v`` by ``angle`` about the unit vector ``axis`` (Rodrigues)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return v * c + _cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)
+
+
+def body_fixed_xyz(angles) -> np.ndarray:
+    """Rotation matrix of body-fixed X-Y-Z Euler angles (rad): ``Rx(a) @ Ry(b) @ Rz(c)``."""
+    a, b, c = (float(x) for x in angles)
+    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+    ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
+    rz = np.array([[cc, -sc, 0.0], [sc, cc, 0.0], [0.0, 0.0, 1.0]])
+    return rx @ ry @ rz
+
+
+# --------------------------------------------------------------------------------------------------
+# Wrap objects
+# --------------------------------------------------------------------------------------------------
+
+
+def _quadrant_axis_sign(quadrant: str) -> tuple[int, int]:
+    key = quadrant.strip().lower()
+    if key not in _QUADRANTS:
+        raise InputError(
+            f"quadrant {quadrant!r} is not one of +x, -x, +y, -y, +z, -z, all",
+            fix="write the quadrant as OpenSim spells it, e.g. '-x' or 'all'",
+        )
+    return _QUADRANTS[key]
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class _WrapObjectBase:
+    """Fields every wrap object has. ``rotation @ x_W + translation`` maps the wrap frame to the body."""
+
+    name: str
+    body: str
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    translation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    active: bool = True
+    quadrant: str = "all"
+
+    def __post_init__(self):
+        rotation = np.array(self.rotation, dtype=float).reshape(3, 3)
+        translation = np.array(self.translation, dtype=float).reshape(3)
+        rotation.flags.writeable = False
+        translation.flags.writeable = False
+        object.__setattr__(self, "rotation", rotation)
+        object.__setattr__(self, "translation", translation)
+        _quadrant_axis_sign(self.quadrant)
+
+    @property
+    def wrap_axis(self) -> int:
+        """Index (0, 1, 2) of the quadrant's axis; meaningless when ``wrap_sign == 0``."""
+        return _quadrant_axis_sign(self.quadrant)[0]
+
+    @property
+    def wrap_sign(self) -> int:
+        """+1 or -1 for a one-sided quadrant, 0 for ``"all"``."""
+        return _quadrant_axis_sign(self.quadrant)[1]
+
+    def wrap_segment(self, p, s, *, method: str = "hybrid", single_wrap: bool = True) -> WrapResult:
+        """Wrap the straight segment ``p -> s`` over this object.
+
+        Parameters
+        ----------
+        p, s : (3,) float, m
+            End points, in the wrap object's frame.
+        method : {"hybrid", "midpoint", "axial"}
+            The PathWrap's method (used by the ellipsoid only).
+        single_wrap : bool
+            Whether the path has a single PathWrap; OpenSim's cylinder refines its tangent points
+            only when it has several.
+
+        Returns
+        -------
+        WrapResult
+            Tangent points and surface points in the wrap object's frame.
+        """
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, not {method!r}")
+        p = np.asarray(p, dtype=float).reshape(3)
+        s = np.asarray(s, dtype=float).reshape(3)
+        return self._wrap(p, s, method, single_wrap)
+
+    def _wrap(self, p, s, method, single_wrap) -> WrapResult:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class WrapCylinder(_WrapObjectBase):
+    """Cylinder of ``radius`` (m) along the wrap frame's z axis, ``length`` (m) centred on z = 0."""
+
+    radius: float
+    length: float
+
+    def _wrap(self, p, s, method, single_wrap):
+        return _wrap_cylinder(self.radius, self.length, self.wrap_axis, self.wrap_sign, p, s, single_wrap)
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class WrapSphere(_WrapObjectBase):
+    """Sphere of ``radius`` (m) centred on the wrap frame's origin."""
+
+    radius: float
+
+    def _wrap(self, p, s, method, single_wrap):
+        return _wrap_sphere(self.radius, self.wrap_axis, self.wrap_sign, p, s)
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class WrapEllipsoid(_WrapObjectBase):
+    """Ellipsoid of semi-axes ``dimensions`` (3,) (m) along the wrap frame's axes."""
+
+    dimensions: np.ndarray
+
+    def __post_init__(self):
+        super().__post_init__()
+        dims = np.array(self.dimensions, dtype=float).reshape(3)
+        dims.flags.writeable = False
+        object.__setattr__(self, "dimensions", dims)
+
+    def _wrap(self, p, s, method, single_wrap):
+        return _wrap_ellipsoid(self.dimensions, self.wrap_axis, self.wrap_sign, p, s, method)
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class WrapTorus(_WrapObjectBase):
+    """Torus about the wrap frame's z axis: tube radius ``inner_radius``, ring radius ``outer_radius``."""
+
+    inner_radius: float
+    outer_radius: float
+
+    def _wrap(self, p, s, method, single_wrap):
+        return _wrap_torus(self.inner_radius, self.outer_radius, self.wrap_axis, self.wrap_sign, p, s)
+
+
+WrapObject = WrapCylinder | WrapSphere | WrapEllipsoid | WrapTorus
+
+
+@dataclass(frozen=True, eq=False)
+class PathWrap:
+    """One entry of a path's PathWrapSet: which object, over which points, by which method.
+
+    Attributes
+    ----------
+    wrap : WrapObject
+    range : (int, int)
+        OpenSim's 1-based first and last path point (of the PathPointSet, active or not) to
+        consider; a value below 1 means the first (start) or the last (end) point.
+    method : {"hybrid", "midpoint", "axial"}
+    """
+
+    wrap: WrapObject
+    range: tuple[int, int] = (-1, -1)
+    method: str = "hybrid"
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, not {self.method!r}")
+        object.__setattr__(self, "range", (int(self.range[0]), int(self.range[1])))
+
+
+# --------------------------------------------------------------------------------------------------
+# Cylinder
+# --------------------------------------------------------------------------------------------------
+
+_CYL_MAX_REFINEMENTS = 100
+_CYL_TANGENCY = math.radians(0.1)
+_CYL_SEGMENT = 0.002  # m, spacing of OpenSim's surface points when it refines the tangent points
+
+
+def _cylinder_tangent_candidates(radius: float, x: np.ndarray):
+    """The two tangent points on the cylinder seen from ``x`` in the plane z = x_z, and the foot
+    of ``x`` on the axis and its distance to the axis."""
+    foot = np.array([0.0, 0.0, x[2]])
+    out, dist = _unit(x - foot)
+    along = radius * radius / dist
+    centre = foot + along * out
+    half = math.sqrt(radius * radius - along * along)
+    side = _cross(_E_Z, out)
+    return centre + half * side, centre - half * side, foot, dist
+
+
+def _wrap_cylinder(radius, length, axis, sign, p, s, single_wrap) -> WrapResult:
+    r2 = radius * radius
+    if p[0] ** 2 + p[1] ** 2 < r2 or s[0] ** 2 + s[1] ** 2 < r2:
+        return WrapResult.none(WrapStatus.INSIDE)
+
+    near_line, t_line, near_axis, _ = _closest_between_lines(
+        p, s, np.array([0.0, 0.0, -0.5 * length]), np.array([0.0, 0.0, 0.5 * length])
+    )
+    crosses = bool(float(np.sum((near_line - near_axis) ** 2)) < r2 and 0.0 < t_line < 1.0)
+    status = WrapStatus.WRAPPED
+    if sign == 0:
+        if not crosses:
+            return WrapResult.none()
+        status = WrapStatus.MANDATORY
+
+    p_a, p_b, p_foot, p_dist = _cylinder_tangent_candidates(radius, p)
+    s_a, s_b, s_foot, s_dist = _cylinder_tangent_candidates(radius, s)
+
+    far_side = False  # which apex: the one nearer or farther from the segment
+    long_wrap = False  # whether the helix goes more than half way round
+    if sign != 0:
+        if _sign(p[axis]) == sign or _sign(s[axis]) == sign:
+            if crosses:
+                status = WrapStatus.MANDATORY
+            elif not (_sign(p[axis]) != _sign(s[axis]) and _sign(near_line[axis]) != sign):
+                return WrapResult.none()
+        # Choose the pairing (p_a, s_b) or (p_b, s_a) that lies on the active side.
+        alpha_gt_beta = _angle(p_a - p_foot, s_b - s_foot) > _angle(p_b - p_foot, s_a - s_foot)
+        on = [_sign(x[axis]) == sign for x in (p_a, p_b, s_a, s_b)]
+        if on[0] != on[1]:
+            pair_ab = on[0]
+        elif on[2]:
+            pair_ab = False
+        elif on[0] or on[3]:
+            pair_ab = True
+        else:  # no candidate on the active side
+            pair_ab = alpha_gt_beta
+        t1, t2 = (p_a, s_b) if pair_ab else (p_b, s_a)
+        far_side = alpha_gt_beta if pair_ab else not alpha_gt_beta
+        towards = (t1 - p) + (t2 - s)
+        outwards = (t1 - p_foot) + (t2 - s_foot)
+        long_wrap = bool(towards @ outwards < 0.0)
+    else:
+        # The pairing whose radial directions agree best (OpenSim's order of tie-breaks).
+        dirs_p = [_unit(x - p_foot)[0] for x in (p_a, p_b)]
+        dirs_s = [_unit(x - s_foot)[0] for x in (s_a, s_b)]
+        d1, d2, d3, d4 = (float(u @ v) for u in dirs_p for v in dirs_s)
+        if d1 > d2 and d1 > d3 and d1 > d4:
+            t1, t2 = p_a, s_a
+        elif d2 > d3 and d2 > d4:
+            t1, t2 = p_a, s_b
+        elif d3 > d4:
+            t1, t2 = p_b, s_a
+        else:
+            t1, t2 = p_b, s_b
+
+    # Apex: the point of the cylinder, in the plane of p, s and the axis, that the path goes over.
+    ratio = p_dist / (p_dist + s_dist)
+    mid = p + ratio * (s - p)
+    axis_pt = np.array([0.0, 0.0, mid[2]])
+    normal, _ = _unit(_cross(_unit(p - axis_pt)[0], _unit(s - axis_pt)[0]))
+    out, _ = _unit(_cross(_E_Z, normal))
+    apex_1, apex_2 = axis_pt + radius * out, axis_pt - radius * out
+    first_nearer = float(np.sum((mid - apex_1) ** 2)) < float(np.sum((mid - apex_2) ** 2))
+    apex = apex_1 if first_nearer != far_side else apex_2
+
+    # Slide each tangent point along its generator to the plane through p, s and the apex.
+    normal, _ = _unit(_cross(_unit(p - apex)[0], _unit(s - apex)[0]))
+    offset = -float(p @ normal)
+    for which in (0, 1):
+        t = t1 if which == 0 else t2
+        hit = _generator_plane_hit(t, normal, offset)
+        if hit is None:
+            continue
+        foot = _closest_on_line(hit, p_foot, s_foot)
+        if which == 0 and np.sum((foot - s_foot) ** 2) < np.sum((p_foot - s_foot) ** 2):
+            t1 = hit
+        elif which == 1 and np.sum((foot - p_foot) ** 2) < np.sum((s_foot - p_foot) ** 2):
+            t2 = hit
+
+    half = 0.5 * length
+    if abs(t1[2]) > half and abs(t2[2]) > half:
+        return WrapResult.none()
+    return _cylinder_helix(radius, p, s, t1, t2, long_wrap, single_wrap, status)
+
+
+def _generator_plane_hit(t, normal, offset):
+    """Where the generator through ``t`` (from t - 10 e_z to t + 10 e_z) meets the plane
+    ``normal . x + offset = 0``, or None (OpenSim's 1e-5 tolerances)."""
+    a = t - 10.0 * _E_Z
+    seg = 20.0 * _E_Z
+    dot = float(seg @ normal)
+    if abs(dot) < 1e-5:
+        return None
+    u = (-offset - float(normal @ a)) / dot
+    if u < -1e-5 or u > 1.0 + 1e-5:
+        return None
+    return a + u * seg
+
+
+def _cylinder_helix(radius, p, s, t1, t2, long_wrap, single_wrap, status) -> WrapResult:
+    """The helix from ``t1`` to ``t2`` on the cylinder; with several wraps on the path, OpenSim
+    first slides the tangent points along the axis until the straight parts meet it tangentially.
+
+    The turn angle is signed (positive counter-clockwise about +z from t1 to t2, in (-pi, pi]); a
+    long wrap uses ``2 pi - angle``, so a long wrap with a negative angle turns more than once
+    round, as OpenSim 4.x does.
+    """
+    sense = -1.0 if long_wrap else 1.0
+    for refinement in range(_CYL_MAX_REFINEMENTS + 1):
+        rise = t2[2] - t1[2]
+        u = np.array([t1[0], t1[1], 0.0])
+        v = np.array([t2[0], t2[1], 0.0])
+        theta = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+        if long_wrap:
+            theta = 2.0 * math.pi - theta
+        length = math.sqrt((radius * theta) ** 2 + rise**2)
+
+        def helix(fracs, t1=t1, rise=rise, theta=theta):
+            """(k, 3) points at fractions ``fracs`` of the way: t1 turned about the axis and raised."""
+            fracs = np.atleast_1d(np.asarray(fracs, dtype=float))
+            c, s_ = np.cos(sense * fracs * theta), np.sin(sense * fracs * theta)
+            return np.column_stack([c * t1[0] - s_ * t1[1], s_ * t1[0] + c * t1[1], t1[2] + fracs * rise])
+
+        if single_wrap:
+            return WrapResult(status, t1, t2, length, helix([0.0, 1.0]))
+        n = max(int(length / _CYL_SEGMENT), 1)
+        if n >= 2 and refinement < _CYL_MAX_REFINEMENTS:
+            frac = 1.0 / n
+            new_t1, moved_1 = _slide_tangent_point(p, t1, helix(frac)[0])
+            # OpenSim rotates the already slid t1 to get the chord at t2.
+            new_t2, moved_2 = _slide_tangent_point(s, t2, helix(1.0 - frac, t1=new_t1)[0])
+            if moved_1 or moved_2:
+                t1, t2 = new_t1, new_t2
+                continue
+        return WrapResult(status, t1, t2, length, helix(np.arange(n) / n))
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _slide_tangent_point(x, t, w):
+    """OpenSim's tangency fix: if the line x -> t and the first helix chord t -> w make angles with
+    the axis that differ by more than 0.1 deg, move t 1.5 times towards where the line x -> w crosses
+    t's generator."""
+    a = _acos(float(_unit(t - x)[0] @ _E_Z))
+    b = _acos(float(_unit(w - t)[0] @ _E_Z))
+    if not abs(a - b) > _CYL_TANGENCY:
+        return t, False
+    x_on = _closest_on_line(x, t, _E_Z)
+    w_on = _closest_on_line(w, t, _E_Z)
+    _, _, cross, _ = _closest_between_lines(x, w, x_on, w_on)
+    return t + 1.5 * (cross - t), True
+
+
+# --------------------------------------------------------------------------------------------------
+# Sphere, ellipsoid, torus
+# --------------------------------------------------------------------------------------------------
+
+
+def _wrap_sphere(radius, axis, sign, p, s) -> WrapResult:
+    raise NotImplementedError("WrapSphere is not implemented yet")
+
+
+def _wrap_ellipsoid(dims, axis, sign, p, s, method) -> WrapResult:
+    raise NotImplementedError("WrapEllipsoid is not implemented yet")
+
+
+def _wrap_torus(inner, outer, axis, sign, p, s) -> WrapResult:
+    raise NotImplementedError("WrapTorus is not implemented yet")
+
+
+# --------------------------------------------------------------------------------------------------
+# Path level: GeometryPath::applyWrapObjects
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class WrappedPath:
+    """A path after wrapping, in ground.
+
+    Attributes
+    ----------
+    vertices : (m, 3) float, m
+        The path points with each wrap's two tangent points inserted, in path order.
+    owners : tuple of (str, int), length m
+        For each vertex ``("point", i)`` (row ``i`` of the ``points`` given) or ``("wrap", k)``
+        (entry ``k`` of the ``wraps`` given; its two tangent points are consecutive).
+    surface_lengths : (n_pairs,) float, m
+        Surface length of each inserted tangent pair, in path order.
+    surface_points : tuple of (k, 3) float arrays, m
+        Surface points of each inserted pair, in ground, for display.
+    length : float, m
+        Straight segments between consecutive vertices, except the surface length between the two
+        tangent points of one wrap.
+    """
+
+    vertices: np.ndarray
+    owners: tuple[tuple[str, int], ...]
+    surface_lengths: np.ndarray
+    surface_points: tuple[np.ndarray, ...]
+    length: float
+
+
+class _Path:
+    """The path while OpenSim's applyWrapObjects works on it.
+
+    ``entries`` lists the path in order: ``("point", i)`` or ``("wrap", k, 1 | 2)``. Each wrap's
+    tangent points are kept twice: ``tangents[k]`` is where the wrap last put them (what other wraps
+    see when they wrap a segment that ends there), and ``frozen[(k, j)]`` is the ground position
+    OpenSim 4.6 caches the first time it measures a distance to that wrap point and then keeps for
+    the rest of the computation, even after the wrap moves the point (``PathWrapPoint::setLocation``
+    does not invalidate ``Point``'s ground-location cache). Lengths are measured with the cached
+    positions, as OpenSim does.
+    """
+
+    def __init__(self, points, path_wraps, stale_cache):
+        self.points = points
+        self.path_wraps = path_wraps
+        self.stale_cache = stale_cache
+        self.entries: list[tuple] = [("point", i) for i in range(len(points))]
+        self.tangents: dict[int, tuple[np.ndarray, np.ndarray, float, np.ndarray]] = {}
+        self.frozen: dict[tuple[int, int], np.ndarray] = {}
+
+    def remove(self, k):
+        if k in self.tangents:
+            self.entries = [e for e in self.entries if not (e[0] == "wrap" and e[1] == k)]
+            del self.tangents[k]
+
+    def insert(self, k, at, t1, t2, surface_length, surface_points):
+        self.tangents[k] = (t1, t2, surface_length, surface_points)
+        self.entries[at:at] = [("wrap", k, 1), ("wrap", k, 2)]
+
+    def current(self, entry) -> np.ndarray:
+        """Where the entry is now (used as the end of a segment to wrap)."""
+        if entry[0] == "point":
+            return self.points[entry[1]]
+        return self.tangents[entry[1]][entry[2] - 1]
+
+    def measured(self, entry) -> np.ndarray:
+        """Where OpenSim measures the entry to be (its cached ground position)."""
+        if entry[0] == "point" or not self.stale_cache:
+            return self.current(entry)
+        key = (entry[1], entry[2])
+        if key not in self.frozen:
+            self.frozen[key] = self.current(entry)
+        return self.frozen[key]
+
+    def same_object(self, a, b) -> bool:
+        return a[0] == "wrap" and b[0] == "wrap" and self.path_wraps[a[1]].wrap is self.path_wraps[b[1]].wrap
+
+    def length(self) -> float:
+        total = 0.0
+        for a, b in zip(self.entries[:-1], self.entries[1:], strict=True):
+            pa, pb = self.measured(a), self.measured(b)
+            if self.same_object(a, b):
+                # OpenSim's second wrap point carries the surface length, the first carries 0.
+                total += self.tangents[b[1]][2] if b[2] == 2 else 0.0
+            else:
+                total += _norm(pb - pa)
+        return total
+
+
+def _as_path_wrap(item) -> PathWrap:
+    return item if isinstance(item, PathWrap) else PathWrap(item)
+
+
+def apply_wraps(points, wraps, *, point_indices=None, stale_cache: bool = True) -> WrappedPath:
+    """Wrap a path over its wrap objects, exactly as OpenSim's GeometryPath does.
+
+    Parameters
+    ----------
+    points : (n, 3) float, m
+        The active path points, in ground, in path order.
+    wraps : sequence of (PathWrap or WrapObject, (R (3, 3), p (3,)))
+        Each PathWrap (a bare wrap object means range (-1, -1), method "hybrid") with ``oMw``, the
+        placement of its wrap object's frame in ground, in the order of the path's PathWrapSet.
+    point_indices : (n,) int, optional
+        0-based index in the PathPointSet of each active point (default ``0 .. n-1``); needed to
+        resolve each PathWrap's ``range`` when conditional points are inactive.
+    stale_cache : bool
+        Reproduce OpenSim 4.6, which on paths with several wraps measures lengths to a tangent
+        point where the point was when first measured, not where later iterations moved it
+        (``PathWrapPoint::setLocation`` leaves ``Point``'s ground-location cache valid). ``False``
+        measures every length with the current tangent points. Paths with one wrap are unaffected.
+
+    Returns
+    -------
+    WrappedPath
+        ``vertices`` are the positions the length was measured with.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    set_index = np.arange(len(points)) if point_indices is None else np.asarray(point_indices, dtype=int)
+    path_wraps = [_as_path_wrap(item) for item, _ in wraps]
+    frames = [(np.asarray(R, dtype=float).reshape(3, 3), np.asarray(o, dtype=float).reshape(3)) for _, (R, o) in wraps]
+    n_wraps = len(path_wraps)
+    path = _Path(points, path_wraps, stale_cache)
+    order = list(range(n_wraps))
+    status = [WrapStatus.NO_WRAP] * n_wraps
+    last_length = math.inf
+
+    for iteration in range(1 if n_wraps < 2 else _MAX_PATH_ITERATIONS):
+        aborted = False
+        for i in range(n_wraps):
+            status[i] = WrapStatus.NO_WRAP
+            k = order[i]
+            path_wrap = path_wraps[k]
+            path.remove(k)
+            if not path_wrap.wrap.active:
+                continue
+            span = _wrap_span(path_wrap.range, set_index, path.entries)
+            if span is None:  # no active point in the range: OpenSim gives up on the whole path
+                aborted = True
+                break
+            status[i] = _wrap_best_segment(path, k, path_wrap, frames[k], span, single_wrap=n_wraps == 1)
+        if aborted:
+            break
+        length = path.length()
+        if abs(length - last_length) < 0.0005:
+            break
+        last_length = length
+        if iteration == 0 and n_wraps > 1 and status[0] == WrapStatus.NO_WRAP and status[1] == WrapStatus.INSIDE:
+            # The first wrap missed and an end point was inside the second: OpenSim swaps the two.
+            order[0], order[1] = 1, 0
+            path.remove(0)
+
+    total = path.length()
+    pairs = [e[1] for e in path.entries if e[0] == "wrap" and e[2] == 1]
+    return WrappedPath(
+        vertices=np.array([path.measured(e) for e in path.entries]).reshape(-1, 3),
+        owners=tuple((e[0], e[1]) for e in path.entries),
+        surface_lengths=np.array([path.tangents[k][2] for k in pairs]),
+        surface_points=tuple(path.tangents[k][3] for k in pairs),
+        length=total,
+    )
+
+
+def _wrap_best_segment(path: _Path, k, path_wrap: PathWrap, frame, span, *, single_wrap) -> WrapStatus:
+    """Wrap ``path_wrap`` over the segments ``span`` of the path and insert the best wrap.
+
+    OpenSim's choice: the first segment that passes through the object (MANDATORY); otherwise the
+    segment whose wrap adds the least length. Returns the status of the last segment tried, which
+    is what OpenSim's order swap looks at.
+    """
+    R, o = frame
+    obj = path_wrap.wrap
+    status = WrapStatus.NO_WRAP
+    best, best_at, best_change = None, None, math.inf
+    for j in range(span[0], span[1]):
+        a, b = path.entries[j], path.entries[j + 1]
+        if path.same_object(a, b):
+            continue
+        p, s = path.current(a), path.current(b)
+        result = obj.wrap_segment(R.T @ (p - o), R.T @ (s - o), method=path_wrap.method, single_wrap=single_wrap)
+        status = result.status
+        if status == WrapStatus.MANDATORY:
+            best, best_at = result, j + 1
+            break
+        if status == WrapStatus.WRAPPED:
+            pa, pb = path.measured(a), path.measured(b)
+            t1, t2 = R @ result.t1 + o, R @ result.t2 + o
+            change = (
+                _norm(pa - t1)
+                + result.surface_length
+                + _norm(pb - t2)
+                - _norm(pa - pb)
+            )
+            if change < best_change:
+                best, best_at, best_change = result, j + 1, change
+    if best is not None and best.wraps:
+        path.insert(
+            k, best_at, R @ best.t1 + o, R @ best.t2 + o, best.surface_length, best.surface_points @ R.T + o
+        )
+    return status
+
+
+def _wrap_span(point_range, set_index, entries):
+    """Positions in ``entries`` of the first and last active path points in a PathWrap's range
+    (OpenSim's 1-based range; below 1 means the first or last point), or None if none is active."""
+    first_set = 0 if point_range[0] < 1 else point_range[0] - 1
+    last_set = int(set_index.max()) if point_range[1] < 1 else point_range[1] - 1
+    in_range = [i for i, j in enumerate(set_index) if first_set <= j <= last_set]
+    if not in_range:
+        return None
+    where = {e[1]: pos for pos, e in enumerate(entries) if e[0] == "point"}
+    return where[in_range[0]], where[in_range[-1]]
+
+
+# --------------------------------------------------------------------------------------------------
+# Reading .osim XML
+# --------------------------------------------------------------------------------------------------
+
+
+def _text(element: ET.Element, tag: str) -> str | None:
+    child = element.find(tag)
+    return None if child is None or child.text is None else child.text.strip()
+
+
+def _floats(element, tag, n, default, path):
+    text = _text(element, tag)
+    if text is None:
+        return np.array(default, dtype=float)
+    try:
+        values = np.array([float(x) for x in text.split()])
+    except ValueError:
+        values = np.zeros(0)
+    if len(values) != n:
+        raise InputError(
+            f"<{tag}> of {element.tag} {element.get('name')!r} should hold {n} numbers, not {text!r}",
+            path=path,
+            fix=f"write {n} numbers separated by spaces",
+        )
+    return values if n > 1 else float(values[0])
+
+
+def parse_wrap_object(element: ET.Element, body_name: str, path=None) -> WrapObject:
+    """Read one wrap object from an OpenSim 3.x or 4.x ``<WrapObjectSet>`` entry.
+
+    Parameters
+    ----------
+    element : xml.etree.ElementTree.Element
+        A ``<WrapCylinder>``, ``<WrapSphere>``, ``<WrapEllipsoid>`` or ``<WrapTorus>`` element.
+    body_name : str
+        Name of the body whose WrapObjectSet holds it.
+    path : str or Path, optional
+        The .osim file, for error messages.
+
+    Raises
+    ------
+    InputError
+        For another element type, a bad quadrant or a malformed number.
+    """
+    kind = element.tag
+    name = element.get("name", "")
+    active_text = (_text(element, "active") or "true").lower()
+    quadrant = _text(element, "quadrant") or "all"
+    try:
+        _quadrant_axis_sign(quadrant)
+    except InputError as err:
+        raise InputError(f"{kind} {name!r}: {err}", path=path, fix=err.fix) from None
+    common = dict(
+        name=name,
+        body=body_name,
+        rotation=body_fixed_xyz(_floats(element, "xyz_body_rotation", 3, (0.0, 0.0, 0.0), path)),
+        translation=_floats(element, "translation", 3, (0.0, 0.0, 0.0), path),
+        active=active_text in ("true", "1"),
+        quadrant=quadrant,
+    )
+    if kind == "WrapCylinder":
+        return WrapCylinder(
+            radius=_floats(element, "radius", 1, 1.0, path), length=_floats(element, "length", 1, 1.0, path), **common
+        )
+    if kind == "WrapSphere":
+        return WrapSphere(radius=_floats(element, "radius", 1, 1.0, path), **common)
+    if kind == "WrapEllipsoid":
+        return WrapEllipsoid(dimensions=_floats(element, "dimensions", 3, (1.0, 1.0, 1.0), path), **common)
+    if kind == "WrapTorus":
+        return WrapTorus(
+            inner_radius=_floats(element, "inner_radius", 1, 0.01, path),
+            outer_radius=_floats(element, "outer_radius", 1, 0.05, path),
+            **common,
+        )
+    raise InputError(
+        f"wrap object {name!r} on body {body_name!r} is a <{kind}>, which knee_ocp does not know",
+        path=path,
+        fix="use WrapCylinder, WrapSphere, WrapEllipsoid or WrapTorus, or remove it and its PathWraps",
+    )
+
+
+def parse_path_wrap(element: ET.Element, wrap_objects, path=None) -> PathWrap:
+    """Read one ``<PathWrap>`` of a GeometryPath's PathWrapSet.
+
+    Parameters
+    ----------
+    element : xml.etree.ElementTree.Element
+        The ``<PathWrap>`` element.
+    wrap_objects : mapping of str to WrapObject
+        The model's wrap objects by name.
+    path : str or Path, optional
+        The .osim file, for error messages.
+    """
+    name = _text(element, "wrap_object") or ""
+    if name not in wrap_objects:
+        raise InputError(
+            f"PathWrap names wrap object {name!r}, which no body's WrapObjectSet holds",
+            path=path,
+            fix="correct <wrap_object> or add the wrap object to a body",
+        )
+    method = (_text(element, "method") or "hybrid").lower()
+    if method not in METHODS:
+        raise InputError(
+            f"PathWrap over {name!r} has method {method!r}", path=path, fix="use hybrid, midpoint or axial"
+        )
+    start, end = (int(x) for x in _floats(element, "range", 2, (-1, -1), path))
+    return PathWrap(wrap_objects[name], (start, end), method)
+
+
+def _path_or_none(path) -> Path | None:  # pragma: no cover - convenience for callers
+    return None if path is None else Path(path)
