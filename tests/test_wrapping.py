@@ -323,3 +323,39 @@ def test_real_cylinder_paths_match_opensim(osim, shared_data, relative):
     errors, n_muscles = real_model_errors(osim, shared_data / relative, n_poses=5, seed=3)
     assert n_muscles >= 40
     assert errors.max() < LENGTH_TOL
+
+
+# --------------------------------------------------------------------------------------------------
+# against OpenSim: spheres
+# --------------------------------------------------------------------------------------------------
+
+
+def sphere(name="sph", body=0, radius=0.04, quadrant="all", **extra):
+    return {"type": "sphere", "name": name, "body": body, "radius": radius, "quadrant": quadrant, **extra}
+
+
+def spinning_body1(rng, n):
+    """Body 1 spun to random orientations about the origin (its point sweeps a sphere)."""
+    x = np.zeros((n, 6))
+    x[:, 0:3] = random_rotations(rng, n)
+    return x
+
+
+@pytest.mark.opensim
+@pytest.mark.parametrize("quadrant", ["all", "+x", "-y", "+z"])
+def test_sphere_matches_opensim(osim, quadrant):
+    rng = np.random.default_rng(40 + ["all", "+x", "-y", "+z"].index(quadrant))
+    spec = {"wraps": [sphere(quadrant=quadrant)], "points": GROUND_PAIR, "path_wraps": [("sph", (-1, -1), "hybrid")]}
+    assert_matches_opensim(spec, free_poses(rng, 100), osim)
+    spec["points"] = [(-1, (-0.07, 0.0, 0.0)), (1, (0.1, 0.03, 0.0))]
+    assert_matches_opensim(spec, free_poses(rng, 100, body1=spinning_body1, spread=0.01), osim)
+    spec["points"] = FOUR_POINTS
+    assert_matches_opensim(spec, free_poses(rng, 100, body1=tumbling_body1, spread=0.06), osim)
+
+
+@pytest.mark.opensim
+def test_sphere_and_cylinder_on_one_path_match_opensim(osim):
+    rng = np.random.default_rng(45)
+    wraps = [sphere("s1", 0, radius=0.03, quadrant="+y"), cylinder("c2", 1, radius=0.025)]
+    spec = {"wraps": wraps, "points": THREE_POINTS, "path_wraps": [("s1", (-1, -1), "hybrid"), ("c2", (-1, -1), "hybrid")]}
+    assert_matches_opensim(spec, free_poses(rng, 80, body1=second_obstacle), osim)

@@ -44,7 +44,7 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from knee_ocp.errors import InputError
+from knee_ocp.errors import InputError, UnsupportedError
 
 __all__ = [
     "PathWrap",
@@ -517,8 +517,90 @@ def _slide_tangent_point(x, t, w):
 # --------------------------------------------------------------------------------------------------
 
 
+def _sphere_tangent_candidates(radius, x, normal):
+    """The two tangent points on the sphere seen from ``x`` in the plane through the centre with
+    the given unit ``normal`` (OpenSim's r_a, r_b order)."""
+    dist = _norm(x)
+    towards, _ = _unit(-x)
+    side = _cross(normal, towards)
+    half_angle = math.asin(radius / dist)
+    reach = dist * math.cos(half_angle)
+    c, s = math.cos(half_angle), math.sin(half_angle)
+    return x + reach * (c * towards - s * side), x + reach * (c * towards + s * side)
+
+
 def _wrap_sphere(radius, axis, sign, p, s) -> WrapResult:
-    raise NotImplementedError("WrapSphere is not implemented yet")
+    """OpenSim's WrapSphere: the segment must pass through the sphere; the path is the great circle
+    in the plane of p, s and the centre. A far-side wrap (constrained quadrant) counts its arc as
+    *negative* length ``-R (2 pi - angle)``, as OpenSim 4.x does."""
+    if _norm(p) < radius or _norm(s) < radius:
+        return WrapResult.none(WrapStatus.INSIDE)
+    d = p - s
+    a = float(d @ d)
+    b = 2.0 * float(s @ d)
+    c = float(s @ s) - radius * radius
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return WrapResult.none()
+    l1 = (-b + math.sqrt(disc)) / (2.0 * a)
+    l2 = (-b - math.sqrt(disc)) / (2.0 * a)
+    if not (0.0 < l1 < 1.0) or not (0.0 < l2 < 1.0) or l1 < l2:
+        return WrapResult.none()
+    u, _ = _unit(d)  # from s towards p
+    normal, normal_size = _unit(_cross(u, _unit(s)[0]))
+    if normal_size < 1e-5:
+        # The line passes through the centre: OpenSim reuses the previous call's tangent points.
+        raise UnsupportedError(
+            "a path segment passes through the centre of a WrapSphere; OpenSim then reuses the tangent "
+            "points of its previous call, which knee_ocp does not reproduce",
+            fix="move the path points or the sphere slightly",
+        )
+    p_a, p_b = _sphere_tangent_candidates(radius, p, normal)
+    s_a, s_b = _sphere_tangent_candidates(radius, s, normal)
+    dirs = [_unit(x)[0] for x in (p_a, p_b, s_a, s_b)]
+    j1, j2, j3, j4 = (float(dirs[i] @ dirs[k]) for i in (0, 1) for k in (2, 3))
+    if j1 > j2 and j1 > j3 and j1 > j4:
+        (t1, t2), (o1, o2) = (p_a, s_a), (p_b, s_b)
+    elif j2 > j3 and j2 > j4:
+        (t1, t2), (o1, o2) = (p_a, s_b), (p_b, s_a)
+    elif j3 > j4:
+        (t1, t2), (o1, o2) = (p_b, s_a), (p_a, s_b)
+    else:
+        (t1, t2), (o1, o2) = (p_b, s_b), (p_a, s_a)
+
+    status = WrapStatus.WRAPPED
+    far_side = False
+    if sign != 0:
+        p_on, s_on = _sign(p[axis]) == sign, _sign(s[axis]) == sign
+        if p_on or s_on:
+            along = -float(p @ u)
+            nearest = p + along * u
+            if float(nearest @ nearest) < radius * radius and 0.0 < -along < 1.0:  # OpenSim compares metres to 1
+                status = WrapStatus.MANDATORY
+            elif not (_sign(p[axis]) != _sign(s[axis]) and _sign(nearest[axis]) != sign):
+                return WrapResult.none()
+        if not (p_on and s_on):
+            inwards, _ = _unit(-p - s)
+            if float(dirs[0] @ inwards) > float(dirs[1] @ inwards):
+                t1, o1 = p_a, p_b
+            else:
+                t1, o1 = p_b, p_a
+            if float(dirs[2] @ inwards) > float(dirs[3] @ inwards):
+                t2, o2 = s_a, s_b
+            else:
+                t2, o2 = s_b, s_a
+            if _unit((t1 - p) + (t2 - s))[0][axis] * sign < 0.0:
+                t1, t2 = o1, o2
+            far_side = bool(((t1 + t2) @ ((t1 - p) + (t2 - s))) < 0.0)
+
+    n1, n2 = _unit(t1)[0], _unit(t2)[0]
+    angle = _acos(float(n1 @ n2))
+    if far_side:
+        angle = -(2.0 * math.pi - angle)
+    turn_axis, _ = _unit(_cross(n1, n2))
+    k = max(int(abs(radius * angle) / 0.002), 1) + 1
+    arc = np.array([_rotate(t1, turn_axis, f * angle) for f in np.linspace(0.0, 1.0, k)])
+    return WrapResult(status, t1, t2, radius * angle, arc)
 
 
 def _wrap_ellipsoid(dims, axis, sign, p, s, method) -> WrapResult:
