@@ -64,6 +64,16 @@ _OPENSIM_NAMES = {
 }
 
 
+@pytest.fixture
+def fresh_osim(osim):
+    """A new OpenSim process for one test: no ``<defaults>`` read elsewhere in the session leaks in."""
+    from tests.conftest import OpenSimProcess
+
+    process = OpenSimProcess()
+    yield process
+    process.close()
+
+
 @pytest.fixture(scope="module")
 def pristine_osim(osim):
     """An OpenSim process that reads no file with a ``<defaults>`` section.
@@ -102,10 +112,10 @@ def _assert_same_parameters(ours, theirs, where):
 @pytest.mark.opensim
 @pytest.mark.shared_data
 @pytest.mark.parametrize("relative_path", MODELS, ids=lambda p: p.rsplit("/", 1)[-1])
-def test_every_actuator_of_a_model_matches_opensim(osim, shared_data, relative_path):
+def test_every_actuator_of_a_model_matches_opensim(fresh_osim, shared_data, relative_path):
     path = shared_data / relative_path
     ours = read_force_set(path)
-    theirs = osim.run(ref.model_actuator_parameters, str(path))
+    theirs = fresh_osim.run(ref.model_actuator_parameters, str(path))
     assert [a.name for a in ours] == [t.pop("name") for t in theirs]
     assert sum(isinstance(a, Muscle) for a in ours) >= 80
     for actuator, expected in zip(ours, theirs):
@@ -115,10 +125,10 @@ def test_every_actuator_of_a_model_matches_opensim(osim, shared_data, relative_p
 @pytest.mark.opensim
 @pytest.mark.shared_data
 @pytest.mark.parametrize("relative_path", FORCE_SET_FILES, ids=lambda p: p.rsplit("/", 1)[-1])
-def test_every_actuator_of_a_force_set_file_matches_opensim(osim, shared_data, relative_path):
+def test_every_actuator_of_a_force_set_file_matches_opensim(fresh_osim, shared_data, relative_path):
     path = shared_data / relative_path
     ours = read_force_set(path)
-    theirs = osim.run(ref.force_set_file_parameters, str(path))
+    theirs = fresh_osim.run(ref.force_set_file_parameters, str(path))
     assert ours and [a.name for a in ours] == [t.pop("name") for t in theirs]
     for actuator, expected in zip(ours, theirs):
         _assert_same_parameters(actuator, expected, f"{relative_path}: {actuator.name}")
