@@ -67,6 +67,9 @@ class _Reader:
             raise InputError("no <Model> element under <OpenSimDocument>", path=path, line=_xml.line_of(root),
                              fix="is this an OpenSim .osim model file?")
         self.model = model
+        from knee_ocp.muscles.parameters import document_defaults
+
+        self.defaults = document_defaults(root)
         self.v4 = self.doc_version >= 40000 or model.find("Ground") is not None
         self.unsupported: list[str] = []
         self.frames: dict[str, tuple[str, Placement]] = {}
@@ -367,20 +370,15 @@ class _Reader:
         for fe in objs:
             kind, name = fe.tag, fe.get("name")
             if kind in MUSCLE_TYPES:
-                try:  # TEMPORARY until muscles.parameters lands
-                    from knee_ocp.muscles.parameters import parse_muscle
-                except ImportError:
-                    import types
-                    parse_muscle = lambda e, p: types.SimpleNamespace(name=e.get("name"))  # noqa: E731
-                params = parse_muscle(fe, self.path)
+                from knee_ocp.muscles.parameters import parse_actuator
+
+                params = parse_actuator(fe, self.path, self.defaults)
                 path = parse_geometry_path(fe.find("GeometryPath"), name, self)
                 spec.muscles.append((params, path))
             elif kind in ACTUATOR_TYPES:
-                try:  # TEMPORARY until muscles.parameters lands
-                    from knee_ocp.muscles.parameters import parse_actuator
-                except ImportError:
-                    continue
-                spec.actuators.append(parse_actuator(fe, self.path))
+                from knee_ocp.muscles.parameters import parse_actuator
+
+                spec.actuators.append(parse_actuator(fe, self.path, self.defaults))
             else:
                 self.unsupported.append(f"{name} ({kind})")
 
