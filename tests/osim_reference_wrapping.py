@@ -148,6 +148,28 @@ def wrapped_path_lengths(spec: dict, poses: np.ndarray) -> dict:
     return out
 
 
+def _without_unregistered_components(osim, model_file, tmp):
+    """A copy of ``model_file`` (in ``tmp``) without components of types this OpenSim build does
+    not know (e.g. the JAM plugin's Smith2018ArticularContactForce), which do not affect paths."""
+    from xml.etree import ElementTree as ET
+
+    names = osim.ArrayStr()
+    osim.OpenSimObject.getRegisteredTypenames(names)
+    known = {names.get(i) for i in range(names.getSize())}
+    tree = ET.parse(model_file)
+    removed = False
+    for objects in tree.getroot().iter("objects"):
+        for child in list(objects):
+            if child.tag not in known:
+                objects.remove(child)
+                removed = True
+    if not removed:
+        return str(model_file)
+    out = Path(tmp) / Path(model_file).name
+    tree.write(out)
+    return str(out)
+
+
 def model_wrapped_paths(model_file: str, poses: np.ndarray, max_muscles: int | None = None) -> dict:
     """Lengths of every wrapped muscle path of an .osim model at several poses.
 
@@ -161,35 +183,30 @@ def model_wrapped_paths(model_file: str, poses: np.ndarray, max_muscles: int | N
 
     Returns
     -------
-    dict with ``muscles`` (names, each with at least one PathWrap), ``coordinate_names``,
+    dict with ``muscles`` (names of the owners of every GeometryPath with at least one PathWrap:
+    muscles, ligaments, path actuators), ``coordinate_names``,
     ``ranges`` (n_coords, 2) and per muscle ``name -> dict`` holding ``length`` (m,),
     ``points`` (m, n_set, 3) ground positions of every path point, ``active`` (m, n_set) bool,
     ``wrap_body`` (names of each PathWrap's body), ``body_R`` (m, n_wraps, 3, 3), ``body_p`` (m,
     n_wraps, 3) of those bodies, ``current`` list of (k, 3).
     """
     osim = opensim_module()
-    model = osim.Model(model_file)
-    state = model.initSystem()
+    with tempfile.TemporaryDirectory() as tmp:
+        model = osim.Model(_without_unregistered_components(osim, model_file, tmp))
+        state = model.initSystem()
     coords = model.getCoordinateSet()
     for i in range(coords.getSize()):
         coords.get(i).setLocked(state, False)
     names = [coords.get(i).getName() for i in range(coords.getSize())]
     ranges = np.array([[coords.get(i).getRangeMin(), coords.get(i).getRangeMax()] for i in range(coords.getSize())])
 
-    forces = model.getForceSet()
     muscles = []
-    for i in range(forces.getSize()):
-        f = forces.get(i)
-        if not f.hasComponent("path") and not hasattr(f, "getGeometryPath"):
+    for component in model.getComponentsList():
+        if component.getConcreteClassName() != "GeometryPath":
             continue
-        try:
-            path = osim.GeometryPath.safeDownCast(osim.PathActuator.safeDownCast(f).getPath())
-        except Exception:
-            path = None
-        if path is None:
-            continue
+        path = osim.GeometryPath.safeDownCast(component)
         if path.getWrapSet().getSize() > 0:
-            muscles.append((f.getName(), path))
+            muscles.append((path.getOwner().getName(), path))
     if max_muscles is not None:
         muscles = muscles[:max_muscles]
 

@@ -71,6 +71,11 @@ def placement_in_ground(body_R, body_p, obj):
     return body_R @ obj.rotation, body_R @ obj.translation + body_p
 
 
+def length_error(ours, theirs):
+    """|ours - theirs|, 0 when both are NaN (OpenSim's ellipsoid can fail to a NaN length: so must we)."""
+    return 0.0 if (math.isnan(ours) and math.isnan(theirs)) else abs(ours - theirs)
+
+
 def compare_model(spec, poses, osim):
     """Run one spec through OpenSim and apply_wraps; return the per-case length errors (m) and
     the per-case max vertex errors (m), asserting the owners agree."""
@@ -85,11 +90,12 @@ def compare_model(spec, poses, osim):
             b = body_of[pw.wrap.name]
             items.append((pw, placement_in_ground(out["body_R"][m, b], out["body_p"][m, b], pw.wrap)))
         result = apply_wraps(out["points"][m], items)
-        length_err.append(abs(result.length - out["length"][m]))
+        length_err.append(length_error(result.length, out["length"][m]))
         names = [pw.wrap.name for pw in path_wraps]
         ours = ["" if kind == "point" else names[k] for kind, k in result.owners]
         assert ours == out["current_wrap"][m], f"case {m}: owners {ours} != OpenSim {out['current_wrap'][m]}"
-        vertex_err.append(float(np.max(np.abs(result.vertices - out["current"][m]))))
+        both_nan = np.isnan(result.vertices) & np.isnan(out["current"][m])
+        vertex_err.append(float(np.max(np.where(both_nan, 0.0, np.abs(result.vertices - out["current"][m])))))
     return np.array(length_err), np.array(vertex_err)
 
 
@@ -203,7 +209,7 @@ def second_obstacle(rng, n):
     return x
 
 
-def assert_matches_opensim(spec, poses, osim, *, min_wrapped=0.2):
+def assert_matches_opensim(spec, poses, osim):
     length_err, vertex_err = compare_model(spec, poses, osim)
     assert length_err.max() < LENGTH_TOL, f"max length error {length_err.max():.3g} m"
     assert vertex_err.max() < VERTEX_TOL, f"max vertex error {vertex_err.max():.3g} m"
@@ -309,7 +315,7 @@ def real_model_errors(osim, model_file, n_poses, seed):
             items = [(pw, placement_in_ground(rec["body_R"][m, k], rec["body_p"][m, k], pw.wrap))
                      for k, pw in enumerate(path_wraps[name])]  # fmt: skip
             result = apply_wraps(rec["points"][m][active], items, point_indices=np.flatnonzero(active))
-            errors.append(abs(result.length - rec["length"][m]))
+            errors.append(length_error(result.length, rec["length"][m]))
             assert len(result.vertices) == len(rec["current"][m]), name
     return np.array(errors), len(out["muscles"])
 
@@ -359,3 +365,49 @@ def test_sphere_and_cylinder_on_one_path_match_opensim(osim):
     wraps = [sphere("s1", 0, radius=0.03, quadrant="+y"), cylinder("c2", 1, radius=0.025)]
     spec = {"wraps": wraps, "points": THREE_POINTS, "path_wraps": [("s1", (-1, -1), "hybrid"), ("c2", (-1, -1), "hybrid")]}
     assert_matches_opensim(spec, free_poses(rng, 80, body1=second_obstacle), osim)
+
+
+# --------------------------------------------------------------------------------------------------
+# against OpenSim: ellipsoids
+# --------------------------------------------------------------------------------------------------
+
+
+def ellipsoid(name="ell", body=0, dimensions=(0.05, 0.035, 0.025), quadrant="all", **extra):
+    return {"type": "ellipsoid", "name": name, "body": body, "dimensions": dimensions, "quadrant": quadrant, **extra}
+
+
+@pytest.mark.opensim
+@pytest.mark.parametrize("method", ["hybrid", "midpoint", "axial"])
+@pytest.mark.parametrize("quadrant", ["all", "+x", "-y"])
+def test_ellipsoid_matches_opensim(osim, method, quadrant):
+    rng = np.random.default_rng(50 + 3 * ["hybrid", "midpoint", "axial"].index(method) + ["all", "+x", "-y"].index(quadrant))
+    spec = {"wraps": [ellipsoid(quadrant=quadrant)], "points": GROUND_PAIR, "path_wraps": [("ell", (-1, -1), method)]}
+    assert_matches_opensim(spec, free_poses(rng, 40), osim)
+    spec["points"] = [(-1, (-0.07, 0.02, 0.01)), (1, (0.065, -0.03, -0.02))]
+    assert_matches_opensim(spec, free_poses(rng, 40, body1=tumbling_body1), osim)
+
+
+@pytest.mark.opensim
+def test_ellipsoid_and_cylinder_on_one_path_match_opensim(osim):
+    rng = np.random.default_rng(60)
+    wraps = [ellipsoid("e1", 0, dimensions=(0.03, 0.025, 0.02), quadrant="+x"), cylinder("c2", 1, radius=0.025)]
+    spec = {"wraps": wraps, "points": THREE_POINTS, "path_wraps": [("e1", (-1, -1), "hybrid"), ("c2", (-1, -1), "hybrid")]}
+    assert_matches_opensim(spec, free_poses(rng, 60, body1=second_obstacle), osim)
+
+
+@pytest.mark.opensim
+@pytest.mark.shared_data
+def test_real_ellipsoid_and_ligament_paths_of_jam_model_match_opensim(osim, shared_data):
+    # DM.osim: muscles and ligament bundles over WrapEllipsoids and WrapCylinders. OpenSim loads it
+    # without the JAM plugin's contact forces, which do not touch the paths.
+    errors, n_paths = real_model_errors(osim, shared_data / "jam/gc6-dm/DM.osim", n_poses=3, seed=4)
+    assert n_paths >= 90
+    assert errors.max() < LENGTH_TOL
+
+
+def test_torus_is_parsed_but_not_wrapped():
+    element = ET.fromstring("<WrapTorus name='t'><inner_radius>0.01</inner_radius><outer_radius>0.05</outer_radius></WrapTorus>")
+    torus = parse_wrap_object(element, "b", "model.osim")
+    assert (torus.inner_radius, torus.outer_radius) == (0.01, 0.05)
+    with pytest.raises(InputError, match="WrapTorus"):
+        torus.wrap_segment([-0.1, 0.0, 0.0], [0.1, 0.0, 0.0])

@@ -31,6 +31,20 @@ Facts about OpenSim 4.x that this module reproduces (each is tested against Open
   the inactive side. An end point within ``radius`` of the axis means "inside": no wrap.
 - When a path has a single PathWrap, the cylinder's tangent points are the analytic ones; with two
   or more PathWraps OpenSim slides them along the axis until the helix is tangent to within 0.1 deg.
+  The helix angle is signed (atan2), and a long wrap takes ``2 pi - angle``: with a negative angle
+  it goes more than once round.
+- Sphere and ellipsoid wrap only when the segment itself passes through the object. A sphere's
+  far-side wrap has a *negative* arc length ``-R (2 pi - angle)``. An ellipsoid wrap is always
+  MANDATORY; its tangent points come from OpenSim's damped Gauss-Newton search in a plane fixed by
+  the method (hybrid, midpoint, axial) and its length is that of a polyline of at most 499 chords.
+- Path level: the first segment (within the PathWrap's range) that a wrap must take wins,
+  otherwise the one with the smallest length change; several wraps are iterated up to 8 times
+  until the length changes by less than 0.5 mm, and if the first wrap missed while an end point
+  was inside the second, their order is swapped. OpenSim 4.6 measures lengths to a tangent point
+  where it was when first measured during that computation (its ground-position cache is not
+  invalidated when a later iteration moves the point); ``apply_wraps`` does the same unless asked
+  not to (``stale_cache=False``).
+- WrapTorus is parsed but not wrapped yet (UnsupportedError).
 """
 
 from __future__ import annotations
@@ -603,12 +617,280 @@ def _wrap_sphere(radius, axis, sign, p, s) -> WrapResult:
     return WrapResult(status, t1, t2, radius * angle, arc)
 
 
-def _wrap_ellipsoid(dims, axis, sign, p, s, method) -> WrapResult:
-    raise NotImplementedError("WrapEllipsoid is not implemented yet")
+_ROUNDOFF = 2e-13  # OpenSim's EQUAL_WITHIN_ERROR tolerance
+_MU_BLEND_MIN = 0.7073  # below: fan technique only
+_MU_BLEND_MAX = 0.9  # above: Frans technique only
+_SV_BOUNDARY_BLEND = 0.3
+_NUM_FAN_SAMPLES = 300
+
+
+def _closest_on_ellipse(a, b, u, v):
+    """Point of the ellipse (x/a)^2 + (y/b)^2 = 1 nearest (u, v) (Eberly's Newton iteration, with
+    OpenSim's treatment of points on an axis)."""
+    a2, b2 = a * a, b * b
+    near_x, near_y = abs(u) <= _ROUNDOFF, abs(v) <= _ROUNDOFF
+    if near_x and near_y:
+        return ((-a if u < 0.0 else a), v) if a < b else (u, (-b if v < 0.0 else b))
+    if near_x:
+        if a >= b or abs(v) >= b - a2 / b:
+            return u, (b if v >= 0 else -b)
+        y = b2 * v / (b2 - a2)
+        return a * math.sqrt(abs(1.0 - (y / b) ** 2)), y
+    if near_y:
+        if b >= a or abs(u) >= a - b2 / a:
+            return (a if u >= 0 else -a), v
+        x = a2 * u / (a2 - b2)
+        return x, b * math.sqrt(abs(1.0 - (x / a) ** 2))
+    t = 0.0 if (u / a) ** 2 + (v / b) ** 2 < 1.0 else max(a, b) * math.hypot(u, v)
+    for _ in range(64):
+        P, Q = t + a2, t + b2
+        f = P * P * Q * Q - a2 * u * u * Q * Q - b2 * v * v * P * P
+        if abs(f) < 1e-9:
+            break
+        t -= f / (2.0 * (P * Q * (P + Q) - a2 * u * u * Q - b2 * v * v * P))
+    return a2 * u / P, b2 * v / Q
+
+
+def _closest_on_ellipsoid(radii, x, dims, plane_axis=-1, previous=None):
+    """Point of the ellipsoid of semi-axes ``radii`` nearest ``x``, as OpenSim computes it.
+
+    ``plane_axis`` >= 0 solves in that coordinate plane (2-D ellipse); -1 picks such a plane when a
+    coordinate is within 2e-13 of 0 (the one whose other two of the *unscaled* ``dims`` sum least).
+    If the 3-D Newton iteration fails OpenSim leaves its output untouched: ``previous`` is returned.
+    """
+    if plane_axis < 0:
+        best = math.inf
+        for i in range(3):
+            if abs(x[i]) <= _ROUNDOFF:
+                total = sum(dims[j] for j in range(3) if j != i)
+                if best > total:
+                    plane_axis, best = i, total
+    out = np.array(x, dtype=float)
+    if plane_axis >= 0:
+        j, k = [(1, 2), (2, 0), (0, 1)][plane_axis]
+        out[j], out[k] = _closest_on_ellipse(radii[j], radii[k], x[j], x[k])
+        return out
+    a2, b2, c2 = radii**2
+    u2, v2, w2 = x**2
+    t = 0.0 if float(np.sum((x / radii) ** 2)) < 1.0 else float(radii.max()) * _norm(x)
+    for _ in range(64):
+        P, Q, R = t + a2, t + b2, t + c2
+        f = P * P * Q * Q * R * R - a2 * u2 * Q * Q * R * R - b2 * v2 * P * P * R * R - c2 * w2 * P * P * Q * Q
+        if abs(f) < 1e-9:
+            return np.array([a2 * x[0] / P, b2 * x[1] / Q, c2 * x[2] / R])
+        PQ, PR, QR = P * Q, P * R, Q * R
+        fp = 2.0 * (PQ * R * (QR + PR + PQ) - a2 * u2 * QR * (Q + R) - b2 * v2 * PR * (P + R) - c2 * w2 * PQ * (P + Q))
+        t -= f / fp
+    return np.array(previous if previous is not None else np.full(3, np.nan), dtype=float)
+
+
+def _ellipsoid_tangent_point(excess, r, p, radii, normal, offset):
+    """OpenSim's damped Gauss-Newton search for the point r of the ellipsoid, in the plane
+    ``normal . x + offset = 0``, whose tangent plane contains ``p`` (all in scaled units)."""
+    if abs(excess) < 1e-4:
+        return p.copy()
+    r = r.copy()
+    a2 = radii**2
+
+    def residual(r, d1):
+        grad = 2.0 * r / a2
+        return np.array([normal @ r + offset, float(np.sum((r / radii) ** 2)) - 1.0, grad @ r + d1, grad @ p + d1])
+
+    d1 = -float((2.0 * r / a2) @ r)
+    e = residual(r, d1)
+    ssq_old = ssq = float(e @ e)
+    alpha = 0.01
+    for _ in range(50):
+        if not ssq > 1e-8:
+            break
+        J = np.zeros((4, 4))
+        J[:3, 0] = normal
+        J[:3, 1] = 2.0 * r / a2
+        J[:3, 2] = 2.0 * (2.0 * r) / a2
+        J[:3, 3] = 2.0 * p / a2
+        J[3] = [0.0, 0.0, 1.0, 1.0]
+        pcos = float(_unit(p - r)[0] @ _unit(p)[0])
+        damp = 1.0 - pcos**100 if pcos > 0.1 else 1.0
+        v = -J @ e
+        JJ = J @ J.T
+        diag = np.diag(JJ).copy()
+        step = np.zeros(4)
+        for _ in range(1000):  # raise the damping until the residual drops
+            if not ssq >= ssq_old:
+                break
+            JJ[np.diag_indices(4)] = diag * (1.0 + alpha)
+            step = damp * (np.linalg.inv(JJ) @ v) / 16.0
+            r = r + step[:3]
+            d1 += step[3]
+            e = residual(r, d1)
+            ssq_old, ssq = ssq, float(e @ e)
+            alpha *= 4.0
+        alpha /= 8.0
+        fakt = 0.5
+        for _ in range(1000):  # then double the step while it keeps improving
+            if not ssq <= ssq_old:
+                break
+            fakt *= 2.0
+            r = r + step[:3] * fakt
+            d1 += step[3] * fakt
+            e = residual(r, d1)
+            ssq_old, ssq = ssq, float(e @ e)
+        r = r - step[:3] * fakt
+        d1 -= step[3] * fakt
+        e = residual(r, d1)
+        ssq = ssq_old = float(e @ e)
+    return r
+
+
+def _ellipsoid_surface_path(r1, r2, radii, normal, offset, far_side, factor):
+    """OpenSim's surface path from r1 to r2 in the wrapping plane: rays from a point of the plane on
+    the major axis most aligned with its normal, 1 mm apart (at most 499 segments), projected on
+    the ellipsoid; the length is the polyline's (scaled units)."""
+    chord = _norm(r1 - r2) / factor
+    if chord < 0.001:
+        return np.array([r1, r2]), chord * factor
+    n_seg = min(int(chord / 0.001), 499)
+    imax = 0
+    for i in (1, 2):
+        if abs(normal[i]) > abs(normal[imax]):
+            imax = i
+    centre = np.zeros(3)
+    centre[imax] = -offset / normal[imax]
+    ar1, _ = _unit(r1 - centre)
+    ar2, _ = _unit(r2 - centre)
+    phi0 = _acos(float(ar1 @ ar2))
+    dphi = -(2.0 * math.pi - phi0) / n_seg if far_side else phi0 / n_seg
+    vsz, _ = _unit(_cross(ar1, ar2))
+    vsy = _cross(vsz, ar1)
+    phis = dphi * np.arange(1, n_seg)
+    rays = np.outer(np.cos(phis), ar1) + np.outer(np.sin(phis), vsy)
+    f1 = rays / radii
+    f2 = centre / radii
+    aa = np.sum(f1 * f1, axis=1)
+    bb = 2.0 * (f1 @ f2)
+    cc = float(f2 @ f2) - 1.0
+    with np.errstate(invalid="ignore"):  # a ray that misses gives NaN, as in OpenSim
+        reach = (-bb + np.sqrt(bb * bb - 4.0 * aa * cc)) / (2.0 * aa)
+    pts = np.vstack([r1, centre + reach[:, None] * rays, r2])
+    return pts, float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def _wrap_ellipsoid(dims, axis, sign, p_in, s_in, method) -> WrapResult:
+    """OpenSim's WrapEllipsoid (all in units scaled by 3 / sum(dims)): the segment must pass through
+    the ellipsoid; the wrapping plane contains p, s and a surface point c1 found by the method
+    (``midpoint``: nearest the chord's midpoint; ``axial``: Frans' technique; ``hybrid``: a blend
+    of it with the fan technique); tangent points are searched in that plane. A wrap is always
+    MANDATORY."""
+    factor = 3.0 / float(np.sum(dims))
+    p, s, radii = p_in * factor, s_in * factor, dims * factor
+    p_excess = float(np.sum((p / radii) ** 2)) - 1.0
+    s_excess = float(np.sum((s / radii) ** 2)) - 1.0
+    if p_excess < -1e-4 or s_excess < -1e-4:
+        return WrapResult.none(WrapStatus.INSIDE)
+    if abs(float(_unit(p)[0] @ _unit(s)[0]) - 1.0) < 1e-4:
+        return WrapResult.none()
+    d = p - s
+    f1, f2 = d / radii, s / radii
+    aa, bb, cc = float(f1 @ f1), 2.0 * float(f1 @ f2), float(f2 @ f2) - 1.0
+    disc = bb * bb - 4.0 * aa * cc
+    if disc < 0.0:
+        return WrapResult.none()
+    l1 = (-bb + math.sqrt(disc)) / (2.0 * aa)
+    l2 = (-bb - math.sqrt(disc)) / (2.0 * aa)
+    if not (0.0 < l1 < 1.0) or not (0.0 < l2 < 1.0):
+        return WrapResult.none()
+    r1 = s + l1 * d  # entry and exit of the line through the ellipsoid
+    r2 = s + l2 * d
+    r1r2 = r2 - r1
+
+    # Frans' technique: where the chord crosses each coordinate plane, and the nearest surface point.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -r1 / r1r2
+    mu = np.abs(_unit(d)[0])
+    sv_planes = [r1 + t[i] * r1r2 for i in range(3)]
+    c1_planes = [_closest_on_ellipsoid(radii, sv_planes[i], dims, plane_axis=i) for i in range(3)]
+    best = 0
+    for i in (1, 2):
+        if mu[i] > mu[best]:
+            best = i
+    mu_best = float(mu[best])
+    fan_weight = -math.inf
+    c1 = sv = None
+    if method in ("hybrid", "axial"):
+        if method == "hybrid" and mu_best > _MU_BLEND_MIN:
+            fade = 1.0
+            if t[best] < 0.0 or t[best] > 1.0:
+                fade = 0.0
+            elif t[best] < _SV_BOUNDARY_BLEND:
+                fade = t[best] / _SV_BOUNDARY_BLEND
+            elif t[best] > 1.0 - _SV_BOUNDARY_BLEND:
+                fade = (1.0 - t[best]) / _SV_BOUNDARY_BLEND
+            if fade < 1.0:
+                mu_best = _MU_BLEND_MIN + fade * (mu_best - _MU_BLEND_MIN)
+        if method == "axial" or mu_best > _MU_BLEND_MIN:
+            c1, sv = c1_planes[best], sv_planes[best]
+        if method == "hybrid" and mu_best < _MU_BLEND_MAX:
+            # Fan technique: average the directions from chord points to their nearest surface points.
+            mid = r1 + 0.5 * r1r2
+            blades = np.zeros(3)
+            last = c1_planes[0]
+            for i in range(1, _NUM_FAN_SAMPLES - 1):
+                on_chord = r1 + (i / _NUM_FAN_SAMPLES) * r1r2
+                last = _closest_on_ellipsoid(radii, on_chord, dims, previous=last)
+                blades += _unit(last - on_chord)[0]
+            fan_c1 = mid + _unit(blades)[0]
+            if mu_best <= _MU_BLEND_MIN:
+                c1 = _closest_on_ellipsoid(radii, fan_c1, dims, previous=c1)
+                sv = mid
+                fan_weight = 1.0
+            else:
+                w = (mu_best - _MU_BLEND_MIN) / (_MU_BLEND_MAX - _MU_BLEND_MIN)
+                fan_point = _closest_on_ellipsoid(radii, fan_c1, dims, previous=c1_planes[1])
+                blend = w * c1 + (1.0 - w) * fan_point
+                sv = w * sv + (1.0 - w) * mid
+                c1 = _closest_on_ellipsoid(radii, blend, dims, previous=c1)
+                fan_weight = 1.0 - w
+    else:  # midpoint
+        sv = r1 + 0.5 * r1r2
+        c1 = _closest_on_ellipsoid(radii, sv, dims)
+
+    if method != "axial" or 0.0 < t[best] < 1.0:
+        r1 = r2 = c1.copy()
+
+    if sign != 0 and _sign(c1[axis]) != sign:
+        # c1 on the inactive side: mirror it, and with the fan pull it back towards the plane.
+        orig = c1.copy()
+        c1 = c1.copy()
+        c1[axis] = -c1[axis]
+        r1 = r2 = c1.copy()
+        if fan_weight > 1.0:
+            fan_weight = 1.0
+        if fan_weight > 0.0:
+            halfway = 0.5 * (orig[axis] + c1[axis])
+            c1[axis] = c1[axis] + fan_weight * (halfway - c1[axis])
+            c1 = _closest_on_ellipsoid(radii, c1, dims, previous=c1)
+
+    normal, _ = _unit(_cross(d, p - c1))
+    offset = -float(normal @ c1)
+    r1 = _ellipsoid_tangent_point(p_excess, r1, p, radii, normal, offset)
+    r2 = _ellipsoid_tangent_point(s_excess, r2, s, radii, normal, offset)
+
+    far_side = False
+    pts, length = _ellipsoid_surface_path(r1, r2, radii, normal, offset, far_side, factor)
+    if sign != 0 and len(pts) > 2:
+        # A wrong-way wrap (the first or last surface chord doubles back): go round the far side.
+        back_1 = float(_unit(p - r1)[0] @ _unit(pts[1] - r1)[0])
+        back_2 = float(_unit(s - r2)[0] @ _unit(pts[-2] - r2)[0])
+        if back_1 > 0.0 or back_2 > 0.0:
+            pts, length = _ellipsoid_surface_path(r1, r2, radii, normal, offset, True, factor)
+    return WrapResult(WrapStatus.MANDATORY, r1 / factor, r2 / factor, length / factor, pts / factor)
 
 
 def _wrap_torus(inner, outer, axis, sign, p, s) -> WrapResult:
-    raise NotImplementedError("WrapTorus is not implemented yet")
+    raise UnsupportedError(
+        "WrapTorus wrapping is not implemented yet",
+        fix="replace the torus by a WrapCylinder or WrapEllipsoid, or remove its PathWraps",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
