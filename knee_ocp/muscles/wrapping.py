@@ -51,9 +51,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -1216,7 +1214,3 @@ def parse_path_wrap(element: ET.Element, wrap_objects, path=None) -> PathWrap:
         )
     start, end = (int(x) for x in _floats(element, "range", 2, (-1, -1), path))
     return PathWrap(wrap_objects[name], (start, end), method)
-
-
-def _path_or_none(path) -> Path | None:  # pragma: no cover - convenience for callers
-    return None if path is None else Path(path)
