@@ -54,10 +54,18 @@ def _axis_placement(kind, axis, value) -> Placement:
 
 @dataclass(frozen=True)
 class Coupler:
+    """``qc[dependent] = scale * function(qc[independent])``, with its time derivatives."""
+
     dependent: int
     independent: int
     function: object
     scale: float
+
+    def apply(self, x, xd=0.0, xdd=0.0):
+        """Dependent value, speed and acceleration from the independent ones (arrays allowed)."""
+        d1, d2 = self.function.derivative(x, 1), self.function.derivative(x, 2)
+        return (self.scale * self.function(x), self.scale * d1 * xd,
+                self.scale * (d1 * xdd + d2 * xd ** 2))
 
 
 class Model:
@@ -179,12 +187,11 @@ class Model:
             ac = np.zeros(self.n_coordinates)
             ac[list(self.independent)] = ai if ai is not None else 0.0
         for c in self.couplers:
-            x = qc[c.independent]
-            qc[c.dependent] = c.scale * c.function(x)
-            if vi is not None:
-                d1, d2 = c.function.derivative(x, 1), c.function.derivative(x, 2)
-                vc[c.dependent] = c.scale * d1 * vc[c.independent]
-                ac[c.dependent] = c.scale * (d1 * ac[c.independent] + d2 * vc[c.independent] ** 2)
+            if vi is None:
+                qc[c.dependent] = c.scale * c.function(qc[c.independent])
+            else:
+                qc[c.dependent], vc[c.dependent], ac[c.dependent] = c.apply(
+                    qc[c.independent], vc[c.independent], ac[c.independent])
         return qc if vi is None else (qc, vc, ac)
 
     def coupling_jacobian(self, qi) -> np.ndarray:

@@ -69,9 +69,6 @@ def motion_states(model, coordinates, lowpass_hz=None, time_range=(-np.inf, np.i
     qc[:, present], vc[:, present], ac[:, present] = smooth.q(time), smooth.qdot(time), smooth.qddot(time)
     for cp in model.couplers:  # a dependent coordinate the file lacks follows its coupler
         if cp.dependent in missing:
-            x, xd, xdd = qc[:, cp.independent], vc[:, cp.independent], ac[:, cp.independent]
-            d1, d2 = cp.function.derivative(x, 1), cp.function.derivative(x, 2)
-            qc[:, cp.dependent] = cp.scale * cp.function(x)
-            vc[:, cp.dependent] = cp.scale * d1 * xd
-            ac[:, cp.dependent] = cp.scale * (d1 * xdd + d2 * xd ** 2)
+            qc[:, cp.dependent], vc[:, cp.dependent], ac[:, cp.dependent] = cp.apply(
+                qc[:, cp.independent], vc[:, cp.independent], ac[:, cp.independent])
     return MotionStates(time, qc, vc, ac)
