@@ -45,12 +45,6 @@ def _identity_function():
     return LinearFunction(1.0, 0.0)
 
 
-def _is_identity(function) -> bool:
-    x = np.array([-1.3, 0.0, 0.7])
-    return bool(np.allclose(function(x), x, atol=1e-14, rtol=0) and
-                np.allclose(function.derivative(x, 1), 1.0, atol=1e-14, rtol=0))
-
-
 def _is_constant(function) -> bool:
     from knee_ocp.model.functions import Constant
 
