@@ -371,3 +371,75 @@ def test_resting_fibres_start_the_equilibration_where_it_ends(paths, run):
         ends.append((cmc.dynamics.tendon_force(st.fiber_length, lmt), st.activation))
     np.testing.assert_allclose(ends[1][0], ends[0][0], atol=0.01)   # N (measured 8e-4)
     np.testing.assert_allclose(ends[1][1], ends[0][1], atol=1e-6)
+
+
+def test_fibre_velocity_slopes_equal_central_differences(paths):
+    """The closed-form slopes the implicit muscle integrator's Newton iteration takes: fibre speed
+    by fibre length, activation and path length, tendon force by fibre and path length."""
+    from knee_ocp.model import load_osim
+    from knee_ocp.muscles.dynamics import ThelenDynamics
+    from knee_ocp.muscles.path import compute_paths
+
+    model = load_osim(paths["model"])
+    dyn = ThelenDynamics(model.muscles)
+    rng = np.random.default_rng(11)
+    lmt = compute_paths(model, model.create_data(), model.default_coordinates()).length
+    # fibres from slack tendons to eccentric beyond the force-velocity threshold
+    lm = dyn.rigid_tendon_fiber_length(lmt) * rng.uniform(0.85, 1.02, model.n_muscles)
+    a = rng.uniform(0.02, 0.9, model.n_muscles)
+    v, dv_dlm, dv_da, dv_dlmt, force, df_dlm, df_dlmt = dyn.fiber_velocity_slopes(a, lm, lmt)
+    ref_v, ref_state = dyn.fiber_velocity(a, lm, lmt)
+    np.testing.assert_allclose(v, ref_v, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(force, dyn.f0 * ref_state.fse, rtol=1e-12)
+    e, ea = 1e-7 * dyn.l_opt, 1e-6
+
+    def speed(a_, lm_, lmt_):
+        return dyn.fiber_velocity(a_, lm_, lmt_)[0]
+
+    checks = ((dv_dlm, (speed(a, lm + e, lmt) - speed(a, lm - e, lmt)) / (2 * e)),
+              (dv_da, (speed(a + ea, lm, lmt) - speed(a - ea, lm, lmt)) / (2 * ea)),
+              (dv_dlmt, (speed(a, lm, lmt + e) - speed(a, lm, lmt - e)) / (2 * e)),
+              (df_dlm, (dyn.tendon_force(lm + e, lmt) - dyn.tendon_force(lm - e, lmt)) / (2 * e)),
+              (df_dlmt, (dyn.tendon_force(lm, lmt + e) - dyn.tendon_force(lm, lmt - e)) / (2 * e)))
+    for analytic, fd in checks:
+        np.testing.assert_allclose(analytic, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_vectorised_muscle_integrator_against_radau(paths, run):
+    """The predictor's muscle integration (closed-form activations, Radau IIA fibre lengths, all
+    muscles and candidate excitations at once) over one window of the run ends where SciPy's Radau
+    at rtol 1e-11 ends: tendon forces within 0.05 N (measured 0.02 N), activations to rounding;
+    its sensitivities dF/du equal central differences taken with the same steps."""
+    from scipy.integrate import solve_ivp
+
+    from knee_ocp.solvers.cmc import _Path
+
+    cmc, t, qc, vc, states, _, u_new = _window_problem(paths, run)
+    t1 = t + cmc.window
+    dq, dv = qc - cmc.desired(t), vc - cmc.desired(t, 1)
+    path = _Path(*cmc._lengths(qc, vc), *cmc._lengths(cmc.desired(t1) + dq, cmc.desired(t1, 1) + dv), t, t1)
+    nm, dyn = cmc.nm, cmc.dynamics
+    u = np.vstack([np.full(nm, 0.02), u_new[:nm], np.ones(nm)])
+    assert cmc._vectorised_muscles(states.activation, u)
+    a, lm, force, dforce = cmc._integrate_muscles(states, u, path, t, t1, sensitivity=True)
+    steps = cmc.muscle_step_sizes
+    k = len(u)
+
+    def rhs(tt, y):
+        da, dl, _ = dyn.derivatives(y[:k * nm].reshape(k, nm), y[k * nm:].reshape(k, nm), u, path(tt))
+        return np.concatenate([da.ravel(), dl.ravel()])
+
+    y0 = np.concatenate([np.tile(states.activation, k), np.tile(states.fiber_length, k)])
+    ref = solve_ivp(rhs, (t, t1), y0, method="Radau", rtol=1e-11, atol=1e-13).y[:, -1]
+    np.testing.assert_allclose(a, ref[:k * nm].reshape(k, nm), atol=1e-10)
+    np.testing.assert_allclose(force, dyn.tendon_force(ref[k * nm:].reshape(k, nm), path(t1)), atol=0.05)  # N
+    # sensitivities: central differences on the same discretisation (muscles away from u = a0,
+    # where the activation's time constant changes)
+    du = 1e-6
+    u_mid = np.clip(u_new[:nm] + 0.05, 0.03, 0.97)[None]
+    _, _, _, d_mid = cmc._integrate_muscles(states, u_mid, path, t, t1, sensitivity=True)
+    steps = cmc.muscle_step_sizes
+    plus = cmc._integrate_muscles(states, u_mid + du, path, t, t1, steps=steps)[2]
+    minus = cmc._integrate_muscles(states, u_mid - du, path, t, t1, steps=steps)[2]
+    smooth = np.abs(u_mid[0] - states.activation) > 10 * du
+    np.testing.assert_allclose(d_mid[0, smooth], ((plus - minus) / (2 * du))[0, smooth], rtol=1e-4, atol=1e-3)

@@ -174,6 +174,77 @@ class ThelenDynamics:
             v = np.where(x.at_minimum & (v < 0.0), 0.0, v)
         return v, x
 
+    def fiber_velocity_slopes(self, a, fiber_length, lmt):
+        """The fibre speed and tendon force with their partial derivatives, in closed form (what an
+        implicit integrator's Newton iteration needs; :mod:`knee_ocp.muscles.integrator`).
+
+        The inverted force-velocity relation is ``gain(a) phi(r)`` with ``r = (f_se / cos(phi) - f_pe)
+        / (a f_al)``, one curve ``phi`` of the ratio (concentric, eccentric and the two linear
+        extrapolations), so every slope follows from ``phi'(r)``.
+
+        Returns
+        -------
+        v, dv_dlm, dv_da, dv_dlmt : arrays
+            Fibre lengthening speed (m/s) and its derivatives by fibre length (1/s), activation
+            (m/s) and path length (1/s).
+        force, dforce_dlm, dforce_dlmt : arrays
+            Tendon force (N) and its derivatives by fibre and path length (N/m).
+        """
+        lm = np.maximum(fiber_length, self.min_fiber_length)
+        free = fiber_length > self.min_fiber_length
+        sin_p = self.height / lm
+        cos2 = np.maximum(1.0 - sin_p * sin_p, 1e-300)
+        cos_p = np.sqrt(cos2)
+        inv_cos = 1.0 / cos_p
+        x = (lmt - lm * cos_p) * self._inv_l_slack - 1.0
+        linear = x > self.e_toe
+        expo = np.exp(self._toe_rate * np.minimum(np.maximum(x, 0.0), self.e_toe))
+        toe_scale = 0.33 / (_E3 - 1.0)
+        fse = np.where(linear, self.k_lin * (x - self.e_toe) + 0.33, toe_scale * (expo - 1.0))
+        # slope by tendon length (zero when slack)
+        dfse = np.where(linear, self.k_lin, np.where(x > 0.0, toe_scale * self._toe_rate * expo, 0.0)) \
+            * self._inv_l_slack
+        stretch = lm * self._inv_l_opt - 1.0
+        fal = np.exp(-(stretch * stretch) * self._inv_kshape_active)
+        dlogfal = -2.0 * stretch * self._inv_kshape_active * self._inv_l_opt
+        pexp = np.exp(np.minimum(self._passive_rate * np.maximum(stretch, 0.0), 700.0))
+        fpe = (pexp - 1.0) * self._inv_passive
+        dfpe = np.where(stretch > 0.0, self._passive_rate * self._inv_l_opt * pexp * self._inv_passive, 0.0)
+        # force-velocity product and its slopes (d l_t / d l_m = -1 / cos(phi) at fixed path length,
+        # d cos / d l_m = sin^2 / (l_m cos))
+        f = fse * inv_cos - fpe
+        df_dlm = -dfse * inv_cos * inv_cos - fse * sin_p * sin_p / (lm * cos2 * cos_p) - dfpe
+        df_dlmt = dfse * inv_cos
+        afl = a * fal
+        inv_afl = 1.0 / afl
+        r = f * inv_afl
+        # phi(r) and phi'(r): concentric (r <= 1), eccentric, and linear below 0 and beyond the threshold
+        inv_af = self._inv_af
+        flen, ecc = self.flen, self._ecc
+        top = self.fv_threshold * flen
+        rr = np.minimum(np.maximum(r, 0.0), top)
+        conc = rr <= 1.0
+        den = np.where(conc, 1.0 + rr * inv_af, ecc * (flen - rr))
+        phi = (rr - 1.0) / den
+        dphi = np.where(conc, 1.0 + inv_af, ecc * (flen - 1.0)) / (den * den)
+        phi = phi + dphi * (r - rr)  # the extrapolations: tangents at 0 and at the threshold
+        gain = 0.25 + 0.75 * a
+        scale = self._speed_scale
+        v = scale * gain * phi
+        k = scale * gain * dphi * inv_afl
+        dv_dlm = k * (df_dlm - f * dlogfal)
+        dv_da = scale * (0.75 * phi) - k * f / a
+        dv_dlmt = k * df_dlmt
+        stop = ~free & (v < 0.0)   # at the shortest fibre the fibre does not shorten further
+        if stop.any():
+            v = np.where(stop, 0.0, v)
+            dv_da = np.where(stop, 0.0, dv_da)
+            dv_dlmt = np.where(stop, 0.0, dv_dlmt)
+        dv_dlm = np.where(free, dv_dlm, 0.0)
+        force = self.f0 * fse
+        dforce_dlm = np.where(free, -self.f0 * dfse * inv_cos, 0.0)
+        return v, dv_dlm, dv_da, dv_dlmt, force, dforce_dlm, self.f0 * dfse
+
     def derivatives(self, a, fiber_length, u, lmt, vmt=0.0):
         """``(da/dt, dl_m/dt, tendon force)`` of every muscle."""
         v, x = self.fiber_velocity(a, fiber_length, lmt)

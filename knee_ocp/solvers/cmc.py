@@ -5,7 +5,7 @@ Every control window ``[t, t + T]``:
 1. **Errors and desired accelerations** (``CMC_Joint``): ``e_q = q_exp(t) - q(t)``,
    ``e_v = v_exp(t) - v(t)`` and ``a* = ka a_exp(t + T) + kv e_v + kp e_q`` for each active task.
 2. **Force bounds over the window**: the muscle states are integrated from ``t`` to ``t + T`` with
-   the excitation at its lower and at its upper bound, the path following the desired kinematics plus
+   the excitation at its lower and at its upper bound (step 4), the path following the desired kinematics plus
    the errors at ``t`` held constant (OpenSim's ``CMCActuatorSubsystem``); the tendon forces at
    ``t + T`` bound the muscle forces. Other actuators: ``control * optimal_force``.
 3. **Target** at the state ``(q_exp + (q - q_exp)(t), ...)`` at ``t + T``: accelerations are linear in
@@ -22,10 +22,15 @@ Every control window ``[t, t + T]``:
    Both are dense ProxSuite QPs in scaled forces ``F / F_opt``, allocated once and warm-started.
 4. **Excitations from forces**: each muscle's final tendon force is monotonic in its (constant)
    excitation; the excitation that gives the chosen force is root-solved (tolerance 4e-3 N as
-   OpenSim's RootSolver): from the bracket of step 2, each round integrates, for the unconverged
-   muscles only, a secant step on the tightest bracket so far and six excitations around it (an
-   integration costs about the same for seven candidates per muscle as for one), usually 3-5
-   rounds.
+   OpenSim's RootSolver). Muscle states over the window are integrated by
+   :class:`~knee_ocp.muscles.integrator.MuscleIntegrator` (``muscle_method="Radau-muscles"``, the
+   default: exact activations, a Radau IIA step for all fibres at once, sensitivities ``dF/du``):
+   step 2 integrates the lower bound, the start activation (where ``F(u)`` has a kink) and the
+   upper bound; the search inverts the cubic Hermite interpolant on the root's side of the kink,
+   then takes Newton steps (safeguarded by the bracket) for the unconverged muscles on the same
+   step sizes, usually 2-3 rounds. With ``muscle_method="BDF"`` (or a muscle model without
+   closed-form slopes, e.g. Millard's) SciPy's BDF integrates, and each round integrates a secant
+   step on the tightest bracket and six excitations around it, usually 3-5 rounds.
 5. **Forward simulation** of the whole model (multibody coordinates and speeds, activations, fiber
    lengths) over the window: muscle excitations constant over the window, other actuators' controls
    linear from the previous window's value (OpenSim's ``ControlLinear`` steps / ramps), external
@@ -81,6 +86,13 @@ _MAX_PASSES = 4
 _LOAD_SAMPLES = 81  # external loads sampled per window (then linear in time)
 _ROOT_ITERATIONS = 5  # integrations per window after the grid's at most; the residual left is reported
 _GRID = np.linspace(0.0, 1.0, 2)  # excitations integrated for the force bounds (fractions of the range)
+# the vectorised muscle integrator (knee_ocp.muscles.integrator): rtol this times the setup's
+# integrator tolerance, and tendon forces to _MUSCLE_ATOL_FORCE (measured: within 0.03 N of Radau
+# at 1e-11 on gait2392's windows)
+_MUSCLE_RTOL_FACTOR = 100.0
+_MUSCLE_ATOL_FIBER = 1e-5   # optimal fibre lengths
+_MUSCLE_ATOL_FORCE = 0.2   # N
+_NEWTON_ROUNDS = 6   # of the excitation search with sensitivities
 _SPREAD = np.array([-0.25, -0.06, -0.015, 0.0, 0.015, 0.06, 0.25])  # trials around a secant step, in brackets
 
 
@@ -412,7 +424,6 @@ class ComputedMuscleControl:
         self.window = float(window)
         self.fast_target = bool(fast_target)
         self.rtol = float(rtol)
-        self.muscle_method = "BDF"
         self.method = str(method)
         self.rhs_evaluations = 0
         self.node_deviation = self.node_mismatch = 0.0   # "RK45-nodes": the largest over the windows
@@ -421,6 +432,15 @@ class ComputedMuscleControl:
         self.nm = actuators.n_muscles
         self.n = actuators.n
         self.dynamics = muscle_dynamics([model.muscles[i] for i in actuators.muscle_index])
+        self.muscle_method = "Radau-muscles"
+        self.muscle_integrator = None
+        if hasattr(self.dynamics, "fiber_velocity_slopes"):
+            from knee_ocp.muscles.integrator import MuscleIntegrator
+
+            self.muscle_integrator = MuscleIntegrator(self.dynamics, _MUSCLE_RTOL_FACTOR * self.rtol,
+                                                      _MUSCLE_ATOL_FIBER, _MUSCLE_ATOL_FORCE)
+        self.muscle_steps = self.muscle_integrations = 0
+        self.muscle_step_sizes = None
         self.prescribed = np.array(sorted({int(i) for i in prescribed}), int)
         held = set(self.prescribed.tolist())
         self.free = np.array([i for i in model.independent if not model.coordinates[i].locked and i not in held],
@@ -501,16 +521,38 @@ class ComputedMuscleControl:
         return r, mass, bias, lmt, act.lengthening_speed, act.max_force[:self.nm]
 
     # -- muscle-only integration (the predictor) ----------------------------------------------------
-    def _integrate_muscles(self, states, u, lmt_path, t0, t1, muscles=None):
+    def _integrate_muscles(self, states, u, lmt_path, t0, t1, muscles=None, sensitivity=False, steps=None):
         """Integrate activations and fiber lengths from ``t0`` to ``t1`` with constant excitations
         ``u`` (k, n_muscles) and the path ``lmt_path`` (a :class:`_Path`); returns final (a, l_m, F_t), each
-        (k, n_muscles). With ``muscles`` (indices), only those muscles (``u`` (k, len(muscles)))."""
+        (k, n_muscles), and with ``sensitivity`` ``dF_t/du`` (each muscle by its own excitation; the
+        vectorised integrator only). With ``muscles`` (indices), only those muscles (``u`` (k,
+        len(muscles))). ``steps``: step sizes to take again (the vectorised integrator; its last
+        integration's are ``muscle_step_sizes``).
+
+        ``muscle_method`` "Radau-muscles" (the default, when the dynamics give their slopes and the
+        activations and excitations lie in ``[a_min, 1]``): :class:`~knee_ocp.muscles.integrator.MuscleIntegrator`;
+        otherwise (or "BDF", the reference) SciPy's BDF."""
         dyn = self.dynamics
         if muscles is not None:
             muscles = np.asarray(muscles, int)
             dyn = dyn.subset(muscles)
             states = MuscleStates(states.activation[muscles], states.fiber_length[muscles])
             lmt_path = lmt_path.subset(muscles)
+        if self._vectorised_muscles(states.activation, u, muscles):
+            from knee_ocp.muscles.integrator import MuscleIntegrator
+
+            integrator = self.muscle_integrator if muscles is None else MuscleIntegrator(
+                dyn, self.muscle_integrator.rtol, _MUSCLE_ATOL_FIBER, self.muscle_integrator.atol_force)
+            integrator._h = self.muscle_integrator._h
+            sol = integrator.integrate(states.activation, states.fiber_length, u, lmt_path, t0, t1, sensitivity,
+                                       steps)
+            self.muscle_step_sizes = sol.step_sizes
+            self.muscle_steps += sol.steps + sol.rejected
+            self.muscle_integrations += 1
+            out = (sol.activation, sol.fiber_length, sol.force)
+            return out + (sol.dforce_du,) if sensitivity else out
+        if sensitivity:
+            raise ValueError("sensitivities come from the vectorised muscle integrator only")
         speed = bool(getattr(dyn, "rigid", np.zeros(0, bool)).any())   # rigid tendons follow the path's speed
         k, n = u.shape
         y0 = np.concatenate([np.broadcast_to(states.activation, (k, n)).ravel(),
@@ -530,12 +572,18 @@ class ComputedMuscleControl:
             return _block_jacobian(daa.ravel(), dla.ravel(), dll.ravel(), 0)
 
         atol = np.concatenate([np.full(k * n, 1e-6), np.tile(1e-5 * dyn.l_opt, k)])
-        sol = solve_ivp(rhs, (t0, t1), y0, method=self.muscle_method, rtol=1e-6, atol=atol, jac=jac)
+        sol = solve_ivp(rhs, (t0, t1), y0, method="BDF", rtol=1e-6, atol=atol, jac=jac)
         if not sol.success:
             raise RuntimeError(f"muscle integration failed at t = {t0:g}: {sol.message}")
         y = sol.y[:, -1]
         a, lm = y[:k * n].reshape(k, n), y[k * n:].reshape(k, n)
         return a, lm, dyn.tendon_force(lm, lmt_path(t1), a, lmt_path.speed(t1))
+
+    def _vectorised_muscles(self, activation, u, muscles=None):
+        """Whether :meth:`_integrate_muscles` takes the vectorised integrator for these states and
+        excitations (of the muscles ``muscles``, default all)."""
+        return self.muscle_method == "Radau-muscles" and self.muscle_integrator is not None and \
+            self.muscle_integrator.supports(activation, u, muscles)
 
     def _muscle_jacobian(self, a, lm, u, lmt, vmt=0.0, full=False, dyn=None):
         """Per-muscle partial derivatives ``d(da/dt)/da``, ``d(dl/dt)/da``, ``d(dl/dt)/dl`` (central
@@ -613,7 +661,13 @@ class ComputedMuscleControl:
         # the bounds (and any further excitations of _GRID) in one integration; the root solve
         # starts from them
         grid_x = lo[:nm] + _GRID[:, None] * (hi[:nm] - lo[:nm])
-        grid_a, grid_l, grid_f = self._integrate_muscles(states, grid_x, lmt_path, t, t1)
+        newton = self._vectorised_muscles(states.activation, grid_x)
+        if newton:   # and the start activations: the force is not smooth in u there
+            grid_x = np.vstack([grid_x[0], np.clip(states.activation, lo[:nm], hi[:nm]), grid_x[-1]])
+        grid = self._integrate_muscles(states, grid_x, lmt_path, t, t1, sensitivity=newton)
+        grid_a, grid_l, grid_f = grid[:3]
+        if newton:   # the search integrates again with the same steps
+            grid = grid + (self.muscle_step_sizes,)
         f_bounds = grid_f[[0, -1]]
         fmin = np.concatenate([f_bounds[0], lo[nm:] * self.f_scale_other])
         fmax = np.concatenate([f_bounds[1], hi[nm:] * self.f_scale_other])
@@ -630,8 +684,8 @@ class ComputedMuscleControl:
         start = _time.perf_counter()
         forces, status = self._solve_target(t, b_task, a0_task, a_des, p_err, scale, f_lo, f_hi)
         self.solve_seconds += _time.perf_counter() - start
-        controls, end_states, root_res = self._excitations(states, forces, small[:nm], (grid_x, grid_a, grid_l, grid_f),
-                                                           lmt_path, t, t1)
+        search = self._excitations_newton if newton else self._excitations
+        controls, end_states, root_res = search(states, forces, small[:nm], (grid_x,) + tuple(grid), lmt_path, t, t1)
         status = WindowStatus(status.time, status.status, status.iterations, status.constraint_residual,
                               status.unmet_tasks, root_res)
         return controls, p_err, status, end_states
@@ -765,6 +819,61 @@ class ComputedMuscleControl:
         controls[:nm] = xs[best, cols]
         end = MuscleStates(a_s[best, cols], ls[best, cols])
         return controls, end, float(residual.max(initial=0.0))
+
+    def _excitations_newton(self, states, forces, small, grid, lmt_path, t0, t1):
+        """Excitations whose integrated tendon forces equal ``forces`` (muscles) by Newton's method
+        on each muscle's excitation with the integrator's sensitivity ``dF/du``; controls ``F /
+        optimal_force`` (other actuators).
+
+        ``grid``: the lower bound, the start activation (clipped to the bounds) and the upper bound
+        of the excitations (3, n_muscles), their integrated final activations, fibre lengths,
+        tendon forces and sensitivities, and the integration's step sizes (every round takes the
+        same steps: one discretisation, smooth in ``u``). The force is not smooth at ``u = a0``
+        (activation and deactivation time constants), so the search keeps to the side of it where
+        the root is: the first iterate inverts the cubic Hermite interpolant of that segment's
+        ends (values and slopes); each round integrates the unconverged muscles only, and a Newton
+        step that leaves the bracket kept so far falls back to the bracket's secant. Muscles whose
+        force range is below 1 N (``small``) stay at their lower bound. Stops at
+        ``_ROOT_TOLERANCE`` or after ``_NEWTON_ROUNDS`` rounds (the residual left is reported)."""
+        nm = self.nm
+        controls = np.empty(self.n)
+        controls[nm:] = forces[nm:] / self.f_scale_other
+        target = forces[:nm]
+        xs, a_s, ls, fs, ds = (np.asarray(g, float) for g in grid[:5])
+        steps = grid[5]
+        cols = np.arange(nm)
+        # the best so far, and the bracket [x_a, x_b] on the root's side of the kink, with its errors
+        err = fs - target
+        pick = np.where(small, 0, np.argmin(np.abs(err), axis=0))
+        best_x, best_a, best_l, best_e = (v[pick, cols] for v in (xs, a_s, ls, err))
+        upper = err[1] < 0.0
+        x_a, e_a, d_a = (np.where(upper, v[1], v[0]) for v in (xs, err, ds))
+        x_b, e_b, d_b = (np.where(upper, v[2], v[1]) for v in (xs, err, ds))
+        x = _hermite_root(x_a, x_b, e_a, e_b, d_a, d_b)
+        for _ in range(_NEWTON_ROUNDS):
+            todo = (np.abs(best_e) > _ROOT_TOLERANCE) & ~small & (e_a < 0.0) & (e_b > 0.0)
+            if not todo.any():
+                break
+            sub = np.flatnonzero(todo)
+            a, lm, f, df = self._integrate_muscles(states, x[sub][None, :], lmt_path, t0, t1, muscles=sub,
+                                                   sensitivity=True, steps=steps)
+            a, lm, e, df = a[0], lm[0], f[0] - target[sub], df[0]
+            better = np.abs(e) < np.abs(best_e[sub])
+            for kept, new in ((best_x, x[sub]), (best_a, a), (best_l, lm), (best_e, e)):
+                kept[sub] = np.where(better, new, kept[sub])
+            below = e <= 0.0
+            x_a[sub] = np.where(below, x[sub], x_a[sub])
+            e_a[sub] = np.where(below, e, e_a[sub])
+            x_b[sub] = np.where(below, x_b[sub], x[sub])
+            e_b[sub] = np.where(below, e_b[sub], e)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                step = x[sub] - e / df
+                secant = x_a[sub] - e_a[sub] * (x_b[sub] - x_a[sub]) / (e_b[sub] - e_a[sub])
+            inside = (df > 0.0) & (step > x_a[sub]) & (step < x_b[sub])
+            x[sub] = np.where(inside, step, secant)
+        residual = np.where(small, 0.0, np.abs(best_e))
+        controls[:nm] = best_x
+        return controls, MuscleStates(best_a, best_l), float(residual.max(initial=0.0))
 
     # -- forward simulation -------------------------------------------------------------------------
     def simulate(self, t0, t1, qc, vc, states, u_prev, u_new, t_eval):
@@ -1113,6 +1222,23 @@ class ComputedMuscleControl:
                            self.solve_seconds, self.integrate_seconds, _time.perf_counter() - wall)
         result.integrator = self.integrator_statement(len(windows))
         return result
+
+
+def _hermite_root(x_a, x_b, e_a, e_b, d_a, d_b):
+    """The root in ``[x_a, x_b]`` of the cubic Hermite interpolant of values ``e`` and slopes ``d``
+    at both ends (``e_a < 0 < e_b``; Newton's method on the cubic from the secant, kept in the
+    interval); elsewhere ``x_a``."""
+    w = x_b - x_a
+    ok = (e_a < 0.0) & (e_b > 0.0) & (w > 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(ok, -e_a / np.where(ok, e_b - e_a, 1.0), 0.0)
+        ma, mb = d_a * w, d_b * w
+        for _ in range(6):
+            s2, s3 = s * s, s * s * s
+            value = (2 * s3 - 3 * s2 + 1) * e_a + (s3 - 2 * s2 + s) * ma + (-2 * s3 + 3 * s2) * e_b + (s3 - s2) * mb
+            slope = (6 * s2 - 6 * s) * (e_a - e_b) + (3 * s2 - 4 * s + 1) * ma + (3 * s2 - 2 * s) * mb
+            s = np.where(ok & (slope > 0.0), np.clip(s - value / np.where(slope > 0.0, slope, 1.0), 0.0, 1.0), s)
+    return x_a + s * w
 
 
 class _Path:

@@ -1,0 +1,328 @@
+"""Muscle states over a time interval at constant excitations, all muscles at once (NumPy over
+muscles and candidate excitations), for CMC's predictor and its excitation search.
+
+Given the path lengths ``l_mt(t)``, each muscle is independent of the others, and its activation of
+its fibre length. So:
+
+- **Activation** is exact: with a constant excitation ``u`` the activation moves monotonically
+  towards ``u`` and never changes branch. Deactivating (``u < a``), ``da/dt = (u - a)(0.5 + 1.5 a) /
+  t_deact`` is a Riccati equation, ``a(t) = (0.5 + E u) / (E - 1.5)`` with ``E = (0.5 + 1.5 a_0) /
+  (a_0 - u) exp((0.5 + 1.5 u) t / t_deact)``; activating, ``da/dt = (u - a) / (t_act (0.5 + 1.5 a))``
+  separates into ``-(0.5 + 1.5 u) ln s + 1.5 (u - a_0)(s - 1) = t / t_act`` for ``s = (u - a) / (u -
+  a_0)``, solved by Newton's method from the left of its root (the function is convex: monotone
+  quadratic convergence). Valid while ``a_0`` and ``u`` lie in ``[a_min, 1]`` (the clamps of the
+  activation rate then never act); :meth:`MuscleIntegrator.supports` says so.
+- **Fibre length** by Alexander's three-stage, L-stable, stiffly accurate SDIRK of order 3 (Hairer &
+  Wanner, Solving ODEs II, IV.6, ``gamma = 0.4358665215``), one step size for the whole batch, the
+  error estimated against an embedded order-2 solution ``(b_1, b_2, 0)`` filtered by ``(1 - h gamma
+  J)^-1`` (the stiff components' estimate, as Hairer's codes do), steps adapted by
+  ``0.9 err^(-1/3)``. Each stage is a scalar equation per muscle, solved by Newton's method with the
+  fibre speed's slope in closed form (:meth:`ThelenDynamics.fiber_velocity_slopes`).
+- **Sensitivities** ``d/du`` of the final activation, fibre length and tendon force (each muscle
+  by its own excitation) come with the stages: differentiating a stage equation gives its
+  derivative through the same ``1 - h gamma J``, at no further evaluation of the dynamics.
+
+Tolerances as SciPy's: a step is accepted when every fibre-length error is below ``atol + rtol
+|l_m|`` with ``atol = atol_fiber * l_opt``. Checked against SciPy's Radau at a tight tolerance
+(``tests/test_cmc.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MuscleIntegrator", "MuscleSolution", "ActivationPath", "activation_at"]
+
+_S6 = 6.0 ** 0.5
+# Radau IIA of order 5 (Hairer & Wanner, Solving ODEs II, IV.5, table 5.6)
+_C = np.array([(4.0 - _S6) / 10.0, (4.0 + _S6) / 10.0, 1.0])
+_A = np.array([[(88.0 - 7.0 * _S6) / 360.0, (296.0 - 169.0 * _S6) / 1800.0, (-2.0 + 3.0 * _S6) / 225.0],
+               [(296.0 + 169.0 * _S6) / 1800.0, (88.0 + 7.0 * _S6) / 360.0, (-2.0 - 3.0 * _S6) / 225.0],
+               [(16.0 - _S6) / 36.0, (16.0 + _S6) / 36.0, 1.0 / 9.0]])
+_A_INV = np.linalg.inv(_A)
+# A^-1 = V diag(D) V^-1: one real eigenvalue and a complex pair (the Newton iteration's decoupling)
+_D, _V = np.linalg.eig(_A_INV)
+_ORDER = np.argsort(np.abs(_D.imag))
+_D, _V = _D[_ORDER], _V[:, _ORDER]
+if _D[1].imag < 0:
+    _D[[1, 2]], _V[:, [1, 2]] = _D[[2, 1]], _V[:, [2, 1]]
+_V_INV = np.linalg.inv(_V)
+_MU_REAL = float(_D[0].real)
+# the embedded error estimate (Hairer & Wanner IV.8, eq. 8.19-8.20) in the form
+# err = (mu / h - J)^-1 (f(y_n) + E . Z / h)
+_E = np.array([-13.0 - 7.0 * _S6, -13.0 + 7.0 * _S6, -1.0]) / 3.0
+_NEWTON_ITERATIONS = 7
+_NEWTON_TOLERANCE = 3e-2   # of the error tolerance
+_MAX_STEPS = 2000
+_GROWTH = 3.0   # largest step increase
+
+
+class ActivationPath:
+    """Activations over time from ``a0`` at constant excitations ``u`` (module notes), exact; the
+    constants of the closed forms folded once. Arrays broadcast; valid for ``a0``, ``u`` in
+    ``[a_min, 1]``."""
+
+    def __init__(self, a0, u, t_act, t_deact):
+        a0 = np.asarray(a0, float)
+        u = np.asarray(u, float)
+        shape = np.broadcast_shapes(a0.shape, u.shape)
+        self.a0, self.u = np.broadcast_to(a0, shape), np.broadcast_to(u, shape)
+        d0 = self.u - self.a0
+        self.rising = d0 > 1e-14
+        self.falling = d0 < -1e-14
+        self.level = ~(self.rising | self.falling)
+        self.c = 0.5 + 1.5 * self.u
+        self.base = 0.5 + 1.5 * self.a0
+        self.dr = np.where(self.rising, d0, 1.0)
+        self.gap = np.where(self.falling, -d0, 1.0)   # a0 - u > 0
+        self.k = self.base / self.gap
+        self.inv_t_act = 1.0 / np.asarray(t_act, float)
+        self.inv_t_deact = 1.0 / np.asarray(t_deact, float)
+        self.any_rising, self.any_falling = bool(self.rising.any()), bool(self.falling.any())
+
+    def __call__(self, dt, sensitivity=False):
+        """Activations after ``dt`` (s); with ``sensitivity`` also ``da/du``."""
+        a, da = self.a0, 0.0
+        u, c, dr = self.u, self.c, self.dr
+        if self.any_rising:
+            tau = dt * self.inv_t_act
+            # in w = ln s the equation -c w + 1.5 d0 (e^w - 1) = tau is nearly linear (and convex):
+            # four Halley iterations from between the root's bounds -(tau + 1.5 d0) / c (left) and
+            # -tau / (0.5 + 1.5 a0) (right), converged to rounding for any step (tested 1e-5..0.2 s)
+            left, right = -(tau + 1.5 * dr) / c, -tau / self.base
+            w = np.maximum(left, right - (right - left) * np.minimum(tau, 1.0))
+            for _ in range(4):
+                curve = 1.5 * dr * np.exp(w)
+                f, slope = -c * w + curve - 1.5 * dr - tau, curve - c
+                w = w - f / (slope - 0.5 * f * curve / slope)
+            s = np.exp(w)
+            a = np.where(self.rising, u - s * dr, a)
+            if sensitivity:   # implicit differentiation (c' = 1.5, d0' = 1)
+                ds = s * 1.5 * (w - s + 1.0) / (1.5 * dr * s - c)
+                da = np.where(self.rising, 1.0 - s - dr * ds, da)
+        if self.any_falling:
+            tau = dt * self.inv_t_deact
+            e = self.k * np.exp(c * tau)
+            fall = (0.5 + e * u) / (e - 1.5)
+            a = np.where(self.falling, fall, a)
+            if sensitivity:
+                de = e * (1.0 / self.gap + 1.5 * tau)
+                da = np.where(self.falling, (e + de * (u - fall)) / (e - 1.5), da)
+        if not sensitivity:
+            return a
+        if self.level.any():   # u = a0: the linearisation, 1 - exp(-t / tau)
+            da = np.where(self.level, 1.0 - np.exp(-dt * self.inv_t_act / self.base), da)
+        return a, da
+
+
+def activation_at(a0, u, dt, t_act, t_deact, sensitivity=False):
+    """Activation after ``dt`` (s) at constant excitation ``u`` from ``a0`` (:class:`ActivationPath`)."""
+    return ActivationPath(a0, u, t_act, t_deact)(dt, sensitivity)
+
+
+@dataclass
+class MuscleSolution:
+    """Muscle states at the end of an interval, ``(k, n_muscles)`` each (``k`` candidate excitations).
+
+    ``d*_du``: derivatives by each muscle's own excitation (None unless asked for). ``steps``,
+    ``rejected``, ``evaluations``: the integrator's counts; ``step_sizes``: the steps taken (s)."""
+
+    activation: np.ndarray
+    fiber_length: np.ndarray
+    force: np.ndarray
+    dactivation_du: np.ndarray | None = None
+    dfiber_length_du: np.ndarray | None = None
+    dforce_du: np.ndarray | None = None
+    steps: int = 0
+    rejected: int = 0
+    evaluations: int = 0
+    step_sizes: list = None
+
+
+class MuscleIntegrator:
+    """Activations and fibre lengths of every muscle over an interval (module notes).
+
+    Parameters
+    ----------
+    dynamics : ThelenDynamics
+        Muscle dynamics with ``fiber_velocity_slopes``.
+    rtol : float
+    atol_fiber : float
+        Absolute fibre-length tolerance in optimal fibre lengths.
+    """
+
+    def __init__(self, dynamics, rtol=1e-6, atol_fiber=1e-5, atol_force=1e-3):
+        self.dynamics = dynamics
+        self.rtol = float(rtol)
+        self.atol = float(atol_fiber) * dynamics.l_opt
+        self.atol_force = float(atol_force)
+        self._h = None
+        self.newton_iterations = self.newton_failures = 0
+
+    def _tolerance(self, lm, force, dforce_dlm):
+        """Fibre-length tolerance per muscle (m): ``atol + rtol |l_m|``, and tighter where the tendon
+        is stiff, so that the tendon force is within ``atol_force + rtol |F|``."""
+        with np.errstate(divide="ignore"):
+            by_force = (self.atol_force + self.rtol * np.abs(force)) / np.abs(dforce_dlm)
+        return np.minimum(self.atol + self.rtol * np.abs(lm), by_force)
+
+    def supports(self, activation, u, muscles=None) -> bool:
+        """Whether the closed-form activation holds (``a0`` and ``u`` within ``[a_min, 1]``) and the
+        dynamics give their slopes (``muscles``: the indices ``activation`` and ``u`` are of)."""
+        dyn = self.dynamics
+        if not hasattr(dyn, "fiber_velocity_slopes"):
+            return False
+        lo = (dyn.a_min if muscles is None else dyn.a_min[muscles]) - 1e-12
+        return bool(np.all((activation >= lo) & (activation <= 1.0 + 1e-12) & (u >= lo) & (u <= 1.0 + 1e-12)))
+
+    def integrate(self, activation, fiber_length, u, lmt_at, t0, t1, sensitivity=False, steps=None) -> MuscleSolution:
+        """States at ``t1`` from ``(activation, fiber_length)`` (n_muscles,) at ``t0``, excitations
+        ``u`` (k, n_muscles) constant, path lengths ``lmt_at(t)`` ((m, 1) times -> (m, n_muscles));
+        see :class:`MuscleSolution`.
+
+        ``steps``: the step sizes of an earlier integration over the same interval, taken again
+        without error control (a root search on the excitations then sees one discretisation,
+        smooth in ``u``, instead of step sequences that change with it); a step whose Newton
+        iteration does not converge is halved and the rest adapted."""
+        dyn = self.dynamics
+        slopes = dyn.fiber_velocity_slopes
+        u = np.atleast_2d(np.asarray(u, float))
+        shape = u.shape
+        size = u.size
+        a0 = np.broadcast_to(np.asarray(activation, float), shape)
+        y = np.array(np.broadcast_to(np.asarray(fiber_length, float), shape))
+        act = ActivationPath(a0, u, dyn.t_act, dyn.t_deact)
+        t0, t1 = float(t0), float(t1)
+        span = t1 - t0
+        f0, jac, _, _, force, f_l, _ = slopes(act.a0, y, lmt_at(np.array([[t0]]))[0])
+        count = 1
+        scale = self._tolerance(y, force, f_l)
+        sens = np.zeros(shape)   # d l_m / du
+        z = np.zeros((3,) + shape)
+        z_last, h_last = None, None
+        t = t0
+        h_next = min(self._h or span / 40.0, span) if span > 0 else 0.0   # (the last first step)
+        n_steps = rejected = 0
+        rejected_last = False
+        taken = []
+        replay = list(steps) if steps is not None else None
+        while t < t1 - 1e-12 * max(1.0, abs(t1)):
+            if n_steps + rejected > _MAX_STEPS:
+                raise RuntimeError(f"muscle integration from t = {t0:g} took more than {_MAX_STEPS} steps")
+            if replay:
+                h = replay[0] if len(replay) > 1 else t1 - t
+            else:
+                h = min(h_next, t1 - t)
+                if t + h > t1 - 1e-9 * span:
+                    h = t1 - t
+            times = t + _C * h
+            ai = act((times - t0)[:, None, None], sensitivity)
+            if sensitivity:
+                ai, dai = ai
+            lmt = lmt_at(times[:, None])[:, None, :]
+            if z_last is None:
+                z = np.zeros((3,) + shape)
+            else:   # the last step's collocation polynomial, extrapolated
+                z = (_extrapolation(h / h_last) @ z_last.reshape(3, size)).reshape(z_last.shape)
+            converged = False
+            for iteration in range(_NEWTON_ITERATIONS):
+                g, gl, ga, _, force, f_l, _ = slopes(ai, y + z, lmt)
+                count += 1
+                residual = g - (_A_INV @ z.reshape(3, size)).reshape(z.shape) / h
+                newton = _StageMatrix(h, gl)   # full Newton: every stage's own slope
+                dz = newton.solve(residual)
+                z = z + dz
+                if np.all(np.abs(dz) <= _NEWTON_TOLERANCE * scale):
+                    converged = True
+                    break
+            if converged and replay:
+                norm = 0.0
+                replay.pop(0)
+            elif converged:
+                ze = (_E @ z.reshape(3, size)).reshape(shape) / h
+                lu = _MU_REAL / h - jac
+                err = (f0 + ze) / lu
+                norm = float(np.max(np.abs(err) / scale))
+                if norm > 1.0 and (n_steps == 0 or rejected_last):
+                    # the estimate filtered once more (Hairer & Wanner IV.8): the stiff components'
+                    # estimate is pessimistic at a first step and after a rejection
+                    g_err = slopes(act(t - t0), y + err, lmt_at(np.array([[t]]))[0])[0]
+                    count += 1
+                    err = (g_err + ze) / lu
+                    norm = float(np.max(np.abs(err) / scale))
+            else:
+                norm = np.inf
+                self.newton_failures += 1
+                replay, h_next = None, h   # (the rest adapted)
+            if norm <= 1.0:
+                if sensitivity:   # (A^-1 / h - J_i) dZ = J_i S + dg/da_i da_i/du
+                    sens = sens + newton.solve(gl * sens + ga * dai)[2]
+                y = y + z[2]
+                t += h
+                n_steps += 1
+                rejected_last = False
+                taken.append(h)
+                self.newton_iterations += iteration + 1
+                z_last, h_last = z, h
+                f0, jac = g[2], gl[2]
+                scale = self._tolerance(y, force[2], f_l[2])
+                grow = _GROWTH if norm == 0.0 else min(_GROWTH, max(0.2, 0.9 * norm ** -0.25))
+                # (a last step cut short to end at t1 keeps the step size it was given)
+                h_next = max(h_next, h * grow) if h < h_next else h * grow
+            else:
+                rejected += 1
+                rejected_last = True
+                h_next = h * (0.3 if not converged else max(0.2, 0.9 * norm ** -0.25))
+        if steps is None and taken:
+            self._h = taken[0]   # excitations change at an interval's start: the next starts as this did
+        if sensitivity:
+            a1, da1 = act(np.array(span), True)
+        else:
+            a1 = act(np.array(span))
+        _, _, _, _, force, f_l, _ = slopes(a1, y, lmt_at(np.array([[t1]]))[0])
+        count += 1
+        out = MuscleSolution(a1, y, force, steps=n_steps, rejected=rejected, evaluations=count, step_sizes=taken)
+        if sensitivity:
+            out.dactivation_du, out.dfiber_length_du, out.dforce_du = da1, sens, f_l * sens
+        return out
+
+
+class _StageMatrix:
+    """``A^-1 / h - diag(J_1, J_2, J_3)`` of every muscle (the stages' Newton matrix, each stage with
+    its own slope ``J_i`` of the fibre speed), solved by its cofactors (3 x 3 per muscle, vectorised)."""
+
+    def __init__(self, h, slopes):
+        b = _A_INV / h
+        j0, j1, j2 = slopes
+        m00, m11, m22 = b[0, 0] - j0, b[1, 1] - j1, b[2, 2] - j2
+        self.c = (m11 * m22 - b[1, 2] * b[2, 1], b[1, 2] * b[2, 0] - b[1, 0] * m22, b[1, 0] * b[2, 1] - m11 * b[2, 0],
+                  b[0, 2] * b[2, 1] - b[0, 1] * m22, m00 * m22 - b[0, 2] * b[2, 0], b[0, 1] * b[2, 0] - m00 * b[2, 1],
+                  b[0, 1] * b[1, 2] - b[0, 2] * m11, b[0, 2] * b[1, 0] - m00 * b[1, 2], m00 * m11 - b[0, 1] * b[1, 0])
+        c = self.c
+        self.inv_det = 1.0 / (m00 * c[0] + b[0, 1] * c[1] + b[0, 2] * c[2])
+
+    def solve(self, r):
+        """``x`` (3, ...) with ``M x = r``."""
+        c = self.c
+        r0, r1, r2 = r
+        return np.stack([(c[0] * r0 + c[3] * r1 + c[6] * r2), (c[1] * r0 + c[4] * r1 + c[7] * r2),
+                         (c[2] * r0 + c[5] * r1 + c[8] * r2)]) * self.inv_det
+
+
+_NODES = np.concatenate([[0.0], _C])
+
+
+def _extrapolation(ratio):
+    """Weights (3, 3) that carry a step's stage increments ``Z`` (of its start) to the next step's,
+    ``ratio`` = next step / last step, through the collocation polynomial (values 0, Z_1, Z_2, Z_3 at
+    0, c_1, c_2, 1)."""
+    x = 1.0 + _C * ratio
+    out = np.ones((3, 3))
+    for j in range(1, 4):
+        for m in range(4):
+            if m != j:
+                out[:, j - 1] *= (x - _NODES[m]) / (_NODES[j] - _NODES[m])
+    out[:, 2] -= 1.0   # increments of the new start, y_n = y_(n-1) + Z_3
+    return out
