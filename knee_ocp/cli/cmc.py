@@ -1,6 +1,7 @@
 """``knee-ocp cmc``: computed muscle control (OpenSim CMCTool setups run unchanged, or a model and a
 motion with a generated task set); with ``--knee-6dof quasi-static``, CMC6: the model's 6-DOF knees'
-secondary coordinates in quasi-static equilibrium every window (:mod:`knee_ocp.solvers.cmc6`)."""
+secondary coordinates in quasi-static equilibrium every window (:mod:`knee_ocp.solvers.cmc6`); with
+``--knee-6dof forward``, integrated with their inertia (:mod:`knee_ocp.solvers.cmc6_forward`)."""
 
 from __future__ import annotations
 
@@ -28,10 +29,12 @@ def register(sub) -> None:
     s.add_argument("--start", type=float, default=None, help="initial time, s (default: the setup's)")
     s.add_argument("--end", type=float, default=None, help="final time, s (default: the setup's)")
     s.add_argument("--out", default=None, help="results folder (default: the setup's)")
-    s.add_argument("--knee-6dof", choices=("quasi-static",), default=None,
+    s.add_argument("--knee-6dof", choices=("quasi-static", "forward"), default=None,
                    help="CMC6 (without --setup): the model's 6-DOF knees (ligaments, elastic-foundation contact) "
                         "untracked, their secondary coordinates solved from quasi-static equilibrium at every "
-                        "window start; adds NAME_knee_contact.sto and NAME_knee_secondary.sto")
+                        "window start (quasi-static), or integrated with their inertia by Radau (forward: "
+                        "slower, the contact at every output sample); adds NAME_knee_contact.sto and "
+                        "NAME_knee_secondary.sto")
     s.add_argument("--lock", action="append", default=[], metavar="COORDINATE",
                    help="lock a coordinate at its default value (repeatable), e.g. the JAM DM model's left patella "
                         "pf_l_r3, pf_l_tx, pf_l_ty, which nothing acts on")
@@ -72,6 +75,11 @@ def run(args) -> int:
     for k in getattr(res, "knees", ()):
         bad = int(np.sum(~k.converged))
         peak = np.nanmax(k.tibiofemoral[:, 0]) if k.time.size else float("nan")
+        if res.knee_model == "forward":
+            print(f"  {k.name} (forward): {k.time.size} samples, largest net secondary load of the ligaments, "
+                  f"contacts and muscles {np.max(k.max_force, initial=0):.2g} N / {np.max(k.max_moment, initial=0):.2g} "
+                  f"N m; peak tibiofemoral contact {peak:.0f} N ({peak / res.body_weight:.2f} BW)")
+            continue
         print(f"  {k.name} (quasi-static): {k.time.size} equilibria, {bad} not converged, largest residuals "
               f"{np.max(k.max_force, initial=0):.2g} N / {np.max(k.max_moment, initial=0):.2g} N m, "
               f"{np.sum(k.seconds) / n:.2f} s per window; peak tibiofemoral contact {peak:.0f} N "
@@ -100,7 +108,8 @@ def _run_without_setup(args, degrees):
         from knee_ocp.solvers.cmc6 import model_knees
 
         model, knees = model_knees(args.model, args.lock)
-        print(f"cmc6: quasi-static knees {', '.join(k.primary_names[0] for k in knees)} "
+        kind = "forward-dynamics" if args.knee_6dof == "forward" else "quasi-static"
+        print(f"cmc6: {kind} knees {', '.join(k.primary_names[0] for k in knees)} "
               f"({sum(k.n_secondary for k in knees)} secondary coordinates, not tracked)", flush=True)
     elif str(args.model).lower().endswith(".json"):
         from knee_ocp.model import load_description
@@ -115,4 +124,5 @@ def _run_without_setup(args, degrees):
     tasks = args.tasks if args.tasks is not None else tracking_tasks(model, args.kp, knees)
     return run_cmc(model, args.desired_kinematics, tasks, args.constraints, args.force_set, False,
                    args.external_loads, (args.start, args.end), lowpass_hz=None if args.lowpass < 0 else args.lowpass,
-                   kinematics_in_degrees=degrees, out_dir=args.out, name=args.name, progress=True, knees=knees)
+                   kinematics_in_degrees=degrees, out_dir=args.out, name=args.name, progress=True, knees=knees,
+                   knee_mode=args.knee_6dof or "quasi-static")

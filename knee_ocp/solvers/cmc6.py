@@ -375,6 +375,7 @@ class CMC6Result(CMCResult):
     knee_seconds: float = 0.0
     body_weight: float = float("nan")
     controller: object = field(default=None, repr=False)
+    knee_model: str = "quasi-static"
 
 
 @dataclass
@@ -475,10 +476,13 @@ class _Knee:
         qc[self.s] = self.qs0 + self.gp * (qc[self.p] - self.qp0)
         vc[self.s] = self.gp * vc[self.p]
 
-    def condense(self, qc, tension, settings, ev=None):
+    def condense(self, qc, tension, settings, ev=None, residual=None):
         """The linearisation about the equilibrium at ``qc`` under the muscle tensions ``tension`` (the
         other loads held as solved); ``ev`` the equilibrium's evaluation at ``qc`` if ``kdata`` is
-        still at it (else evaluated again)."""
+        still at it (else evaluated again). ``residual`` (n_s,): ``qc`` is not an equilibrium but
+        leaves this residual on the secondary coordinates (the forward-dynamics knee of
+        :mod:`~knee_ocp.solvers.cmc6_forward`); the linearisation's origin is then the linearised
+        equilibrium, one Newton step ``-K^-1 r_s`` away, and ``tau0`` the flexion load there."""
         model, ext, kd = self.knee.model, self.ext, self.kdata
         ns = self.s.size
         if ev is None:
@@ -491,11 +495,13 @@ class _Knee:
         rhs = np.column_stack([j[:ns, ns], -dl[:, self.s].T])    # dr_s/dq_p, dr_s/dF
         g = -_damped_solve(k, rhs, self.knee.rotational, settings)
         c = j_lc[ns, :ns]
-        self.qs0, self.qp0 = qc[self.s].copy(), float(qc[self.p])
+        shift = np.zeros(ns) if residual is None else \
+            -_damped_solve(k, np.asarray(residual, float)[:, None], self.knee.rotational, settings)[:, 0]
+        self.qs0, self.qp0 = qc[self.s] + shift, float(qc[self.p])
         self.gp = g[:, 0]
         self.e = c @ g[:, 1:]
         self.dp = float(j_lc[ns, ns] + c @ self.gp)
-        self.tau0 = float((ev.tau_ligaments + sum(ev.tau_contacts, np.zeros(model.n_coordinates)))[self.p])
+        self.tau0 = float((ev.tau_ligaments + sum(ev.tau_contacts, np.zeros(model.n_coordinates)))[self.p] + c @ shift)
         self.f0 = tension
 
     def record(self, t, result, tension, iterations, seconds, series=None):

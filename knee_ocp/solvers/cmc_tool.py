@@ -111,7 +111,7 @@ def run_cmc(model, desired_kinematics, tasks_file, constraints_file=None, force_
             replace_force_set=False, external_loads=None, time_range=(0.0, 1.0), window=0.01,
             fast_target=True, lowpass_hz=None, tolerance=1e-5, kinematics_in_degrees=None,
             out_dir=None, name="cmc", progress=False, wall_start=None, knees=(), knee_start=None,
-            knee_settings=None):
+            knee_settings=None, knee_mode="quasi-static"):
     """Computed muscle control over ``time_range``, as OpenSim's CMCTool.
 
     Parameters
@@ -145,6 +145,9 @@ def run_cmc(model, desired_kinematics, tasks_file, constraints_file=None, force_
     knee_start : (n_coordinates,), optional
         Start of the first equilibrium (the default pose by default).
     knee_settings : EquilibriumSettings, optional
+    knee_mode : str
+        "quasi-static" (:class:`~knee_ocp.solvers.cmc6.QuasiStaticKneeCMC`) or "forward" (the secondary
+        coordinates integrated with their inertia, :class:`~knee_ocp.solvers.cmc6_forward.ForwardDynamicsKneeCMC`).
     """
     wall_start = _time.perf_counter() if wall_start is None else wall_start
     extra = []
@@ -186,12 +189,16 @@ def run_cmc(model, desired_kinematics, tasks_file, constraints_file=None, force_
         if t0 < lt[0] - 1e-6 or t1 > lt[-1] + 1e-6:
             raise InputError(f"the external loads cover {lt[0]:g}..{lt[-1]:g} s, the run {t0:g}..{t1:g} s",
                              path=loads.path, fix="give loads that span the run, or shorten it")
+    if knee_mode not in ("quasi-static", "forward"):
+        raise InputError(f"knee mode {knee_mode!r}", fix='use "quasi-static" or "forward"')
     if knees:
         from knee_ocp.knee.equilibrium import EquilibriumSettings
         from knee_ocp.solvers.cmc6 import QuasiStaticKneeCMC
+        from knee_ocp.solvers.cmc6_forward import ForwardDynamicsKneeCMC
 
-        cmc = QuasiStaticKneeCMC(model, actuators, tasks, lower, upper, desired, knees, loads, window, fast_target,
-                                 tolerance, start=knee_start, settings=knee_settings or EquilibriumSettings())
+        kind = ForwardDynamicsKneeCMC if knee_mode == "forward" else QuasiStaticKneeCMC
+        cmc = kind(model, actuators, tasks, lower, upper, desired, knees, loads, window, fast_target, tolerance,
+                   start=knee_start, settings=knee_settings or EquilibriumSettings())
     else:
         cmc = ComputedMuscleControl(model, actuators, tasks, lower, upper, desired, loads, window, fast_target,
                                     tolerance)
@@ -257,9 +264,12 @@ def write_cmc_results(result, model, out_dir, name):
     knees = getattr(result, "knees", None)
     if knees:
         files += _write_knees(result, model, out, name)
-        summary["knee_model"] = "quasi-static"
-        summary["secondary_coordinates"] = ("solved every window start from quasi-static equilibrium; prescribed "
-                                            "over the window along its tangent, q_s0 + G_p (q_p - q_p0)")
+        summary["knee_model"] = result.knee_model
+        summary["secondary_coordinates"] = (
+            "integrated with their inertia (forward dynamics); the controls' QP sees the knee linearised about the "
+            "state at each window start" if result.knee_model == "forward" else
+            "solved every window start from quasi-static equilibrium; prescribed over the window along its tangent, "
+            "q_s0 + G_p (q_p - q_p0)")
         summary["knee_seconds"] = result.knee_seconds
         summary["knees"] = [{"joint": k.name, "equilibria": int(k.time.size),
                              "not_converged": [{"time": t, "message": msg} for t, msg in k.messages],
