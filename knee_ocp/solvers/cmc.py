@@ -428,6 +428,7 @@ class ComputedMuscleControl:
         self.rhs_evaluations = 0
         self.node_deviation = self.node_mismatch = 0.0   # "RK45-nodes": the largest over the windows
         self.node_fallbacks = 0
+        self.planned_acceleration = None   # (time, accelerations of the free coordinates) the last controls aim at
         self.loads = None if loads is None else _LoadSplines(model, loads)
         self.nm = actuators.n_muscles
         self.n = actuators.n
@@ -463,7 +464,9 @@ class ComputedMuscleControl:
         s.eps_rel = 0.0
         s.verbose = False
         s.max_iter = 10000
-        self._warm = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        # each solve starts cold: warm starts from the previous window's result took 65-80
+        # iterations on gait2392, cold starts 12-43 (the same solutions)
+        self._warm = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         self._initialised = False
         self.data = model.create_data()
         self._dfs, self._perm = _depth_first(model.pinocchio)
@@ -684,6 +687,7 @@ class ComputedMuscleControl:
         start = _time.perf_counter()
         forces, status = self._solve_target(t, b_task, a0_task, a_des, p_err, scale, f_lo, f_hi)
         self.solve_seconds += _time.perf_counter() - start
+        self.planned_acceleration = (t1, minv_r @ forces - minv_b)
         search = self._excitations_newton if newton else self._excitations
         controls, end_states, root_res = search(states, forces, small[:nm], (grid_x,) + tuple(grid), lmt_path, t, t1)
         status = WindowStatus(status.time, status.status, status.iterations, status.constraint_residual,
@@ -956,9 +960,16 @@ class ComputedMuscleControl:
         # accelerations), the accelerations' mismatch at the start extrapolated
         des = self.desired
         q_d0, v_d0, a_d0 = des(t0)[self.free], des(t0, 1)[self.free], des(t0, 2)[self.free]
+        # and, when this window's controls planned the accelerations at its end, the mismatch's
+        # change to theirs, linear over the window
+        bend = np.zeros(nf)
+        plan = self.planned_acceleration
+        if plan is not None and abs(plan[0] - t1) < 1e-9:
+            bend = (plan[1] - des(t1, 2)[self.free] - (acc0 - a_d0)) / span
         qn = np.array([des(t0 + s)[self.free] + (q0 - q_d0) + (v0 - v_d0) * s + 0.5 * (acc0 - a_d0) * s * s
+                       + bend * s ** 3 / 6.0 for s in tau])
+        vn = np.array([des(t0 + s, 1)[self.free] + (v0 - v_d0) + (acc0 - a_d0) * s + 0.5 * bend * s * s
                        for s in tau])
-        vn = np.array([des(t0 + s, 1)[self.free] + (v0 - v_d0) + (acc0 - a_d0) * s for s in tau])
         atol = np.concatenate([np.full(2 * nf, self.rtol * 1e-2), np.full(nm, self.rtol * 1e-2),
                                np.full(nm, self.rtol * 1e-4)])
         times = np.clip(np.asarray(t_eval, float), t0, t1)
