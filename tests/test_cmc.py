@@ -421,8 +421,7 @@ def test_vectorised_muscle_integrator_against_radau(paths, run):
     nm, dyn = cmc.nm, cmc.dynamics
     u = np.vstack([np.full(nm, 0.02), u_new[:nm], np.ones(nm)])
     assert cmc._vectorised_muscles(states.activation, u)
-    a, lm, force, dforce = cmc._integrate_muscles(states, u, path, t, t1, sensitivity=True)
-    steps = cmc.muscle_step_sizes
+    a, _, force = cmc._integrate_muscles(states, u, path, t, t1)
     k = len(u)
 
     def rhs(tt, y):

@@ -105,6 +105,7 @@ class ThelenDynamics:
         self._inv_af = 1.0 / self.af
         self._ecc = (2.0 + 2.0 / self.af) / (self.flen - 1.0)
         self._speed_scale = self.v_max * self.l_opt
+        self._fv_top = self.fv_threshold * self.flen
 
     def subset(self, index) -> "ThelenDynamics":
         """The dynamics of the muscles ``index`` (an integer array) only."""
@@ -138,22 +139,23 @@ class ThelenDynamics:
 
     def normalized_fiber_velocity(self, a, fal, afalfv):
         """Thelen's inverted force-velocity relation: fiber speed in ``v_max l_opt`` units from the
-        force-velocity product ``a f_al f_v`` (OpenSim's ``calcdlceN``)."""
-        flen, ecc = self.flen, self._ecc
-        afl = a * fal
-        gain = 0.25 + 0.75 * a
-        upper = self.fv_threshold * afl * flen
-        b_in = np.where(afalfv <= afl, afl + afalfv * self._inv_af, ecc * (afl * flen - afalfv))
+        force-velocity product ``a f_al f_v`` (OpenSim's ``calcdlceN``).
+
+        It is ``gain(a) phi(r)``, ``gain = 0.25 + 0.75 a``, of the ratio ``r = a f_al f_v / (a
+        f_al)`` alone: ``phi = (r - 1) / (1 + r / af)`` (concentric, ``r <= 1``), ``(r - 1) / (ecc
+        (flen - r))`` (eccentric), and the tangents at ``r = 0`` below and at the threshold ``r =
+        fv_linear_extrap_threshold flen`` beyond (OpenSim's linear extrapolations)."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = gain * (afalfv - afl) / b_in
-            below, beyond = afalfv <= 0.0, afalfv >= upper
-            if below.any():   # below zero force: the tangent at zero, -gain + gain (1 + 1/af) / afl F
-                out = np.where(below, gain * ((1.0 + self._inv_af) * afalfv / afl - 1.0), out)
-            if beyond.any():  # beyond the threshold: the tangent there
-                b0 = ecc * (afl * flen - upper)
-                rise = gain * (upper - afl) / b0
-                out = np.where(beyond, rise + (gain + rise * ecc) / b0 * (afalfv - upper), out)
-        return out
+            r = afalfv / (a * fal)
+        rr = np.minimum(np.maximum(r, 0.0), self._fv_top)
+        conc = rr <= 1.0
+        den = np.where(conc, 1.0 + rr * self._inv_af, self._ecc * (self.flen - rr))
+        phi = (rr - 1.0) / den
+        outside = rr != r
+        if outside.any():   # the extrapolations, only where a muscle is there
+            slope = np.where(conc, 1.0 + self._inv_af, self._ecc * (self.flen - 1.0)) / (den * den)
+            phi = np.where(outside, phi + slope * (r - rr), phi)
+        return (0.25 + 0.75 * a) * phi
 
     # -- derivatives ------------------------------------------------------------------------------
     def activation_rate(self, a, u):
@@ -221,8 +223,7 @@ class ThelenDynamics:
         # phi(r) and phi'(r): concentric (r <= 1), eccentric, and linear below 0 and beyond the threshold
         inv_af = self._inv_af
         flen, ecc = self.flen, self._ecc
-        top = self.fv_threshold * flen
-        rr = np.minimum(np.maximum(r, 0.0), top)
+        rr = np.minimum(np.maximum(r, 0.0), self._fv_top)
         conc = rr <= 1.0
         den = np.where(conc, 1.0 + rr * inv_af, ecc * (flen - rr))
         phi = (rr - 1.0) / den

@@ -668,10 +668,9 @@ class ComputedMuscleControl:
         if newton:   # and the start activations: the force is not smooth in u there
             grid_x = np.vstack([grid_x[0], np.clip(states.activation, lo[:nm], hi[:nm]), grid_x[-1]])
         grid = self._integrate_muscles(states, grid_x, lmt_path, t, t1, sensitivity=newton)
-        grid_a, grid_l, grid_f = grid[:3]
         if newton:   # the search integrates again with the same steps
             grid = grid + (self.muscle_step_sizes,)
-        f_bounds = grid_f[[0, -1]]
+        f_bounds = grid[2][[0, -1]]
         fmin = np.concatenate([f_bounds[0], lo[nm:] * self.f_scale_other])
         fmax = np.concatenate([f_bounds[1], hi[nm:] * self.f_scale_other])
         small = np.zeros(self.n, bool)
@@ -929,6 +928,7 @@ class ComputedMuscleControl:
         else:
             load_joints, wrenches = [], np.zeros((0, 2, 6))
         n_loads = len(load_joints)
+        other0, dother = u_prev[nm:] * self.f_scale_other, du * self.f_scale_other
         model = self.model
         rows = [model.independent.index(c) for c in self.free]
 
@@ -985,36 +985,40 @@ class ComputedMuscleControl:
                                    q_node, v_node])
 
         sizes = [nm, nm, nm * nf, nf * nm, nf * (self.n - nm), nf, nf * 6 * n_loads, nf, nf]
-        step = (t1 - t0) / (wrenches.shape[1] - 1)
         ends = np.cumsum(sizes)
         parts = [slice(e - z, e) for e, z in zip(ends, sizes)]
         shapes = [(nm,), (nm,), (nm, nf), (nf, nm), (nf, self.n - nm), (nf,), (nf, 6 * n_loads), (nf,), (nf,)]
         powers = np.arange(len(tau))
+        n_dl = nm * nf
         deviation = np.inf
         for _ in range(_MAX_PASSES):
             nodes = [first] + [node_terms(t0 + s, qn[k], vn[k]) for k, s in enumerate(tau) if k > 0]
             coefficients = to_coefficients @ np.array([flat(nd, qn[k], vn[k]) for k, nd in enumerate(nodes)])
 
-            def rhs(t, y):
-                q, v = y[:nf], y[nf:2 * nf]
-                a, lm = y[2 * nf:2 * nf + nm], y[2 * nf + nm:]
-                x = ((t - t0) / span) ** powers @ coefficients
-                lmt, vmt, dl, a_m, a_o, c, e, qq, vv = (x[p].reshape(z) for p, z in zip(parts, shapes))
+            # the accelerations are linear in [tendon forces, other actuators' forces, 1, wrenches]:
+            # one matrix per power of s (columns a_m, a_o, -c, e)
+            blocks = [coefficients[:, p].reshape((len(tau),) + z) for p, z in zip(parts, shapes)]
+            acc_poly = np.concatenate([blocks[3], blocks[4], -blocks[5][:, :, None], blocks[6]], axis=2)
+            path_poly = np.concatenate([blocks[0], blocks[1], blocks[2].reshape(len(tau), -1), blocks[7], blocks[8]],
+                                       axis=1)
+
+            def rhs(t, y, acc_poly=acc_poly, path_poly=path_poly):
+                s = (t - t0) / span
+                sp = s ** powers
+                x = sp @ path_poly
+                dl = x[2 * nm:2 * nm + n_dl].reshape(nm, nf)
+                qq = x[2 * nm + n_dl:2 * nm + n_dl + nf]
+                lmt = x[:nm] + dl @ (y[:nf] - qq)
+                vmt = x[nm:2 * nm] + dl @ (y[nf:2 * nf] - x[2 * nm + n_dl + nf:]) if speed else 0.0
+                adot, lmdot, ft = dyn.derivatives(y[2 * nf:2 * nf + nm], y[2 * nf + nm:], u, lmt, vmt)
                 if n_loads:
-                    f = min(max((t - t0) / step, 0.0), wrenches.shape[1] - 1.000001)
+                    f = min(max(s * (wrenches.shape[1] - 1), 0.0), wrenches.shape[1] - 1.000001)
                     i = int(f)
                     w = wrenches[:, i] + (f - i) * (wrenches[:, i + 1] - wrenches[:, i])
-                    c = c - e @ w.ravel()
-                lmt = lmt + dl @ (q - qq)
-                vmt = vmt + dl @ (v - vv) if speed else 0.0
-                adot, lmdot, ft = dyn.derivatives(a, lm, u, lmt, vmt)
-                other = (u_prev[nm:] + (t - t0) / span * du) * self.f_scale_other
-                out = np.empty(y.size)
-                out[:nf] = v
-                out[nf:2 * nf] = a_m @ ft + a_o @ other - c
-                out[2 * nf:2 * nf + nm] = adot
-                out[2 * nf + nm:] = lmdot
-                return out
+                    forcing = np.concatenate([ft, other0 + s * dother, [1.0], w.ravel()])
+                else:
+                    forcing = np.concatenate([ft, other0 + s * dother, [1.0]])
+                return np.concatenate([y[nf:2 * nf], np.tensordot(sp, acc_poly, 1) @ forcing, adot, lmdot])
 
             sol = solve_ivp(rhs, (t0, t1), y0, method="RK45", rtol=self.rtol, atol=atol, t_eval=want)
             if not sol.success:
