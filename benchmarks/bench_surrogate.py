@@ -77,9 +77,14 @@ def main():
     ap.add_argument("--fits", help="keep the fitted surrogates in this folder and load them on a later run "
                                    "with the same samples and settings (re-timing without refitting)")
     ap.add_argument("--kinds", type=lambda v: v.split(","), default=["mlp", "kriging", "kriging-mlp"],
-                    help="mlp; kriging (conditioned on --kriging-points samples); kriging-mlp (Kriging of the "
+                    help="mlp; kriging (conditioned on --kriging-points samples); local-kriging (--cells Gaussian "
+                         "processes over k-means cells of all samples, blended); kriging-mlp (Kriging of the "
                          "MLP's residual on --trend-points samples, the MLP of the same configuration as trend)")
     ap.add_argument("--kriging-points", type=int, default=1500)
+    ap.add_argument("--cells", type=int, help="local-kriging: k-means cells (default: training samples / 400)")
+    ap.add_argument("--local-kernel", choices=("matern52", "rbf"), default="matern52", help="local-kriging kernel")
+    ap.add_argument("--local-hyper", type=int, default=300, help="local-kriging: samples per cell for the "
+                                                                 "hyperparameters")
     ap.add_argument("--trend-points", type=int, default=200)
     ap.add_argument("--trend-kernel", choices=("matern52", "rbf"), default="rbf")
     ap.add_argument("--weights", choices=("goals", "uniform"), default="goals", help="MLP loss weights")
@@ -97,7 +102,8 @@ def main():
     import sklearn
 
     from knee_ocp.contact.surrogate import (N_LOADS, OUTPUT_NAMES, ContactProblem, SampleStore, evaluate_poses,
-                                            fit_kriging, fit_mlp, gait_trajectory, implant_gait_trajectory,
+                                            fit_kriging, fit_local_kriging, fit_mlp, gait_trajectory,
+                                            implant_gait_trajectory,
                                             motion_design, sample, seat_trajectory)
     from knee_ocp.contact.surrogate.accuracy import FORCE_GOAL, MOMENT_GOAL, accuracy
 
@@ -134,7 +140,7 @@ def main():
 
     reference_pose = train.poses[~train.apart].mean(axis=0)
     features = {space: InputFeatures.for_problem(problem, space, reference_pose) for space in args.inputs}
-    order = {"mlp": 0, "kriging": 1, "kriging-mlp": 2}   # the trend is fitted before its Kriging
+    order = {"mlp": 0, "kriging": 1, "local-kriging": 1, "kriging-mlp": 2}   # the trend is fitted before its Kriging
     configs = [(kind, space, split) for kind in sorted(args.kinds, key=order.get) for space in args.inputs
                for split in args.split]
     fits = {}
@@ -145,7 +151,8 @@ def main():
         hidden = "x".join(map(str, args.hidden))
         cached = None if not args.fits else Path(args.fits) / (
             f"{problem.name.split()[0]}_{kind}_{space}_{int(split)}_n{train.n}_{hidden}_it{args.max_iter}_"
-            f"{args.weights}_k{args.kriging_points}_t{args.trend_points}{args.trend_kernel}.npz")
+            f"{args.weights}_k{args.kriging_points}_t{args.trend_points}{args.trend_kernel}"
+            + (f"_c{args.cells}{args.local_kernel}h{args.local_hyper}" if kind == "local-kriging" else "") + ".npz")
         if cached is not None and cached.exists():
             fits[kind, space, split] = load_surrogate(cached)   # (a kriging-mlp file holds its trend)
             print(f"{kind} on {space}{' split' if split else ''}: loaded {cached}", flush=True)
@@ -154,6 +161,12 @@ def main():
             fits[kind, space, split] = fit_kriging(train, problem.describe(), problem.input_names,
                                                    n_hyper=args.n_hyper, restarts=0, features=features[space],
                                                    split=split, n_points=args.kriging_points)
+        elif kind == "local-kriging":
+            fits[kind, space, split] = fit_local_kriging(
+                train, problem.describe(), problem.input_names, cells=args.cells, kernel=args.local_kernel,
+                n_hyper=args.local_hyper, features=features[space], split=split, workers=max(args.workers, 1),
+                progress=lambda k, n: print(f"\r  local Kriging cell {k}/{n}", end="", flush=True))
+            print()
         elif kind == "kriging-mlp":
             fits[kind, space, split] = fit_kriging(train, problem.describe(), problem.input_names,
                                                    kernel=args.trend_kernel, n_hyper=args.n_hyper, restarts=0,
@@ -182,11 +195,12 @@ def main():
         f = s.casadi_function(jacobian=True)
         x0 = test.inputs[0]
         single = times(lambda: f(x0), 200, 20)
-        for precision in ("double", "single") if key[0] != "kriging" else ("double",):
+        for precision in ("double", "single") if key[0] in ("mlp", "kriging-mlp") else ("double",):
             acc = accuracy(s.predict(test.inputs, precision=precision), test.outputs)
             per = times(lambda: s.predict(batch, check_range=False, precision=precision), 5, 1) / len(batch)
             rows.append(((key[0] + ("" if precision == "double" else "/f32"), *key[1:]), acc,
-                         1e3 * np.median(per), single, s.info["n_train"]))
+                         1e3 * np.median(per), single, s.info.get("n_samples", s.info["n_train"])
+                         if key[0] == "local-kriging" else s.info["n_train"]))
     names = OUTPUT_NAMES[:N_LOADS]
     print(f"\ntest set: {test.n} poses along the gait trajectory (inside the fitted ranges); training set: "
           f"{train.n} samples ({int(train.apart.sum())} apart); batched timing on {len(batch)} poses")
@@ -202,7 +216,12 @@ def main():
     print("(RMSE in N and N m; EF = elastic foundation, serial per pose; surrogates batched NumPy, float64 or "
           "/f32: the MLP's hidden layers in float32)")
     for (kind, space, split), s in fits.items():
-        if kind != "mlp":
+        if kind == "local-kriging":
+            print(f"{kind} {space}: {s.info['cells']} cells of {s.info['cell_sizes']} samples (min, median, max; "
+                  f"{s.n_train} in all with the overlaps), {s.info['refits']} refitted off the noise optimum; "
+                  f"median sample correlation {s.info['sample_correlation']:.3g}; cells per test pose "
+                  f"{(s.weights(s.to_model(test.inputs)) > 0).sum(axis=1).mean():.2f}; fit {s.info['seconds']:.0f} s")
+        elif kind != "mlp":
             print(f"{kind} {space}: median sample correlation {s.info['sample_correlation']:.3g}, length scales "
                   f"{np.array2string(s.length_scales, precision=3)}"
                   + (" -> UNINFORMATIVE: constant variance, mean = trend" if s.info["uninformative"] else ""))

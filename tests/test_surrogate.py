@@ -335,10 +335,10 @@ def test_version_1_surrogate_files_still_load(fitted, tmp_path):
     np.savez(tmp_path / "v1.npz", header=json.dumps(header), **arrays)
     old = load_surrogate(tmp_path / "v1.npz")
     np.testing.assert_array_equal(old.predict(held.inputs), models["mlp"].predict(held.inputs))
-    header["version"] = 4
-    np.savez(tmp_path / "v4.npz", header=json.dumps(header), **arrays)
-    with pytest.raises(InputError, match="version 4"):
-        load_surrogate(tmp_path / "v4.npz")
+    header["version"] = 5
+    np.savez(tmp_path / "v5.npz", header=json.dumps(header), **arrays)
+    with pytest.raises(InputError, match="version 5"):
+        load_surrogate(tmp_path / "v5.npz")
 
 
 @pytest.mark.shared_data

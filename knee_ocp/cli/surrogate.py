@@ -73,7 +73,16 @@ def register(sub) -> None:
     f.add_argument("--kind", choices=("kriging", "mlp"), required=True)
     f.add_argument("--out", required=True, help="surrogate file (.npz)")
     f.add_argument("--kernel", choices=("matern52", "rbf"), default="matern52", help="Kriging kernel")
-    f.add_argument("--n-hyper", type=int, default=600, help="Kriging: samples the hyperparameters are fitted on")
+    f.add_argument("--n-hyper", type=int, help="Kriging: samples the hyperparameters are fitted on (default 600; "
+                                              "local Kriging: 300 per cell)")
+    f.add_argument("--cells", default="auto",
+                   help="Kriging: k-means cells of local Kriging (a Gaussian process per cell, blended smoothly); "
+                        "'auto' (default): one per --cell-size samples from 2000 samples on, else one Gaussian "
+                        "process over all samples; 1: one Gaussian process")
+    f.add_argument("--cell-size", type=int, default=400, help="local Kriging: samples per cell for --cells auto")
+    f.add_argument("--mean", choices=("constant", "linear", "quadratic"), default="linear",
+                   help="local Kriging: each cell's regression mean")
+    f.add_argument("--workers", type=int, default=1, help="local Kriging: processes fitting the cells")
     f.add_argument("--hidden", default="64,64", help="MLP hidden layer widths")
     f.add_argument("--max-iter", type=int, default=6000, help="MLP L-BFGS iterations")
     f.add_argument("--weights", choices=("goals", "uniform"), default="goals",
@@ -207,8 +216,20 @@ def run_fit(args) -> int:
                 raise InputError("the trend is not an MLP surrogate of these samples' implant", path=args.trend,
                                  fix="fit one with knee-ocp surrogate fit SAMPLES --kind mlp")
             features = trend.features
-        s = fit_kriging(samples, problem, names, kernel=args.kernel, n_hyper=args.n_hyper, seed=args.seed,
-                        features=features, split=split, trend=trend, n_points=args.points)
+        cells = _cells(args, samples.usable().n)
+        if cells > 1:
+            from knee_ocp.contact.surrogate import fit_local_kriging
+
+            if trend is not None or args.points:
+                raise InputError("--trend and --points are options of one Gaussian process",
+                                 fix="add --cells 1, or leave them out for local Kriging")
+            s = fit_local_kriging(samples, problem, names, cells=cells, mean=args.mean, kernel=args.kernel,
+                                  n_hyper=args.n_hyper or 300, seed=args.seed, features=features, split=split,
+                                  workers=args.workers, progress=lambda k, n: print(f"\r  cell {k}/{n}", end="", flush=True))
+            print()
+        else:
+            s = fit_kriging(samples, problem, names, kernel=args.kernel, n_hyper=args.n_hyper or 600,
+                            seed=args.seed, features=features, split=split, trend=trend, n_points=args.points)
     else:
         hidden = tuple(int(v) for v in _floats(args.hidden, len(args.hidden.split(",")), "hidden"))
         s = fit_mlp(samples, problem, names, hidden=hidden, max_iter=args.max_iter, seed=args.seed,
@@ -219,9 +240,26 @@ def run_fit(args) -> int:
     s.save(args.out)
     print(f"fitted {args.kind} on {samples.summary()} in {time.perf_counter() - t:.1f} s; wrote {args.out}")
     if args.kind == "kriging":
+        if s.kind == "local-kriging":
+            print(f"local Kriging: {s.info['cells']} cells of {s.info['cell_sizes'][1]} samples (median; "
+                  f"{s.info['cell_sizes'][0]} to {s.info['cell_sizes'][2]}), {s.info['refits']} refitted off the "
+                  f"noise optimum")
         print(f"Kriging: median correlation of a sample with its nearest one {s.info['sample_correlation']:.3g}"
               + (" (uninformative: constant variance, see the warning)" if s.info["uninformative"] else ""))
     return 0
+
+
+def _cells(args, n: int) -> int:
+    """Number of local Kriging cells the --cells option asks for with n usable samples."""
+    if args.cells == "auto":
+        return 1 if n < 2000 or args.trend or args.points else max(2, round(n / args.cell_size))
+    try:
+        cells = int(args.cells)
+    except ValueError:
+        cells = 0
+    if cells < 1:
+        raise InputError(f"--cells {args.cells!r} is neither 'auto' nor a positive number", fix="e.g. --cells 25")
+    return cells
 
 
 def _recorded_spread(store):

@@ -5,6 +5,7 @@ from knee_ocp.contact.surrogate.adaptive import AdaptiveResult, AdaptiveSurrogat
 from knee_ocp.contact.surrogate.features import INPUT_SPACES, InputFeatures, PoseChain
 from knee_ocp.contact.surrogate.base import Surrogate, SurrogateRangeWarning, load_surrogate
 from knee_ocp.contact.surrogate.kriging import KrigingSurrogate, UninformativeKrigingWarning, fit_kriging
+from knee_ocp.contact.surrogate.local_kriging import LocalKrigingSurrogate, fit_local_kriging
 from knee_ocp.contact.surrogate.mlp import MLPSurrogate, fit_mlp
 from knee_ocp.contact.surrogate.parallel import SampleRun, sample
 from knee_ocp.contact.surrogate.problem import (CENTRE_NAMES, N_LOADS, OUTPUT_NAMES, ContactProblem, JointPoseMap,
@@ -19,5 +20,6 @@ __all__ = ["ContactProblem", "JointPoseMap", "OUTPUT_NAMES", "N_LOADS", "CENTRE_
            "passive_flexion",
            "seat_trajectory", "DEFAULT_SPREAD", "SampleStore", "Samples", "sample", "SampleRun",
            "Surrogate", "SurrogateRangeWarning", "load_surrogate", "KrigingSurrogate", "UninformativeKrigingWarning", "fit_kriging",
+           "LocalKrigingSurrogate", "fit_local_kriging",
            "MLPSurrogate", "fit_mlp", "AdaptiveSurrogate", "AdaptiveResult", "InputFeatures", "PoseChain",
            "INPUT_SPACES"]

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from knee_ocp.contact.surrogate.kriging import KrigingSurrogate
+from knee_ocp.contact.surrogate.local_kriging import LocalKrigingSurrogate
 from knee_ocp.contact.surrogate.problem import N_LOADS, evaluate_poses
 from knee_ocp.errors import InputError
 
@@ -36,17 +37,23 @@ class AdaptiveSurrogate:
 
     Parameters
     ----------
-    kriging : KrigingSurrogate; problem : its ContactProblem (checked against the fingerprint)
+    kriging : KrigingSurrogate or LocalKrigingSurrogate; problem : its ContactProblem (checked against the fingerprint)
     threshold : N, largest force standard deviation accepted; moment_arm : m, moments' threshold is
         threshold * moment_arm N m
     """
 
-    def __init__(self, kriging: KrigingSurrogate, problem, threshold: float = 10.0, moment_arm: float = 0.03):
+    def __init__(self, kriging: KrigingSurrogate | LocalKrigingSurrogate, problem, threshold: float = 10.0, moment_arm: float = 0.03):
         kriging.check_problem(problem)
+        if not isinstance(kriging, (KrigingSurrogate, LocalKrigingSurrogate)):
+            raise InputError(f"adaptive mode needs a Kriging surrogate (its variance), got a {kriging.kind} one",
+                             fix="fit one with knee-ocp surrogate fit SAMPLES --kind kriging")
         if kriging.info.get("uninformative"):
             from knee_ocp.contact.surrogate.kriging import uninformative_message
 
-            raise InputError(f"adaptive mode needs an informative variance: {uninformative_message(kriging)}",
+            why = (uninformative_message(kriging) if isinstance(kriging, KrigingSurrogate) else
+                   f"its cells correlate no sample with its neighbours (median correlation "
+                   f"{kriging.info['sample_correlation']:.3g})")
+            raise InputError(f"adaptive mode needs an informative variance: {why}",
                              fix="fit the Kriging model on more samples, or on the loads rather than an MLP's residual")
         self.kriging, self.problem = kriging, problem
         self.threshold, self.moment_arm = float(threshold), float(moment_arm)

@@ -16,7 +16,7 @@ The file (``save``/:func:`load_surrogate`) is an ``.npz`` without pickles: a JSO
 version, kind, the problem's fingerprint, ranges, names, input space, fit settings and sample counts)
 and the arrays of the fitted model and of its input features. Version 2 added the input spaces and the
 compartment split, version 3 the trend (a Kriging of an MLP's residual: the trend's header and its arrays
-prefixed ``trend_``); older files still load. Loading it against a problem with another fingerprint is an error.
+prefixed ``trend_``), version 4 the local Kriging (kind ``local-kriging``); older files still load. Loading it against a problem with another fingerprint is an error.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from knee_ocp.errors import InputError
 __all__ = ["Surrogate", "SurrogateRangeWarning", "load_surrogate", "SURROGATE_FORMAT", "SURROGATE_VERSION"]
 
 SURROGATE_FORMAT = "knee_ocp.contact.surrogate"
-SURROGATE_VERSION = 3
-_READABLE_VERSIONS = (1, 2, 3)
+SURROGATE_VERSION = 4
+_READABLE_VERSIONS = (1, 2, 3, 4)
 
 
 class SurrogateRangeWarning(UserWarning):
@@ -158,7 +158,7 @@ class Surrogate:
             y = y + self.trend.casadi_function()(x)
         if self.split:
             y = ca.vertcat(y[6:9] + y[9:12], y[3:])
-        name = name or f"{self.kind}_contact"
+        name = name or f"{self.kind.replace('-', '_')}_contact"
         outs = [y, ca.jacobian(y, x)] if jacobian else [y]
         names = ["loads", "dloads_dx"] if jacobian else ["loads"]
         return ca.Function(name, [x], outs, ["x"], names)
@@ -208,6 +208,7 @@ def load_surrogate(path, problem=None) -> Surrogate:
     Raises InputError for a missing, corrupted, foreign or newer file and for a problem mismatch.
     """
     from knee_ocp.contact.surrogate.kriging import KrigingSurrogate
+    from knee_ocp.contact.surrogate.local_kriging import LocalKrigingSurrogate
     from knee_ocp.contact.surrogate.mlp import MLPSurrogate
 
     path = Path(path)
@@ -226,7 +227,7 @@ def load_surrogate(path, problem=None) -> Surrogate:
     if header.get("version") not in _READABLE_VERSIONS:
         raise InputError(f"surrogate file version {header.get('version')}, this knee_ocp reads version "
                          f"{SURROGATE_VERSION}", path=path, fix="fit it again with this knee_ocp")
-    kinds = {"kriging": KrigingSurrogate, "mlp": MLPSurrogate}
+    kinds = {"kriging": KrigingSurrogate, "local-kriging": LocalKrigingSurrogate, "mlp": MLPSurrogate}
     if header.get("kind") not in kinds:
         raise InputError(f"unknown surrogate kind {header.get('kind')!r}", path=path, fix="fit it again")
     try:

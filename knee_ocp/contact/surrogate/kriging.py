@@ -69,48 +69,10 @@ class KrigingSurrogate(Surrogate):
     def n_train(self) -> int:
         return len(self.train_u)
 
-    def _k(self, r2):
-        if self.kernel == "rbf":
-            return self.signal * np.exp(-0.5 * r2)
-        r = np.sqrt(5.0 * r2 + _EPS)
-        return self.signal * (1.0 + r + r * r / 3.0) * np.exp(-r)
-
-    def _cross(self, u) -> np.ndarray:
-        a = u / self.length_scales
-        r2 = np.einsum("ij,ij->i", a, a)[:, None] + self._b2[None, :] - 2.0 * (a @ self._b.T)
-        return self._k(np.maximum(r2, 0.0))
-
     def _predict_unit(self, u, single=False):
         # always float64: alpha = (K + nugget I)^-1 Y of a nearly singular K has large terms that cancel
         # (in float32 the DM test fit's compression is off by 200 N); ``single`` reaches the trend only
-        if not hasattr(self, "_fast"):   # the training points' terms and the signal, folded once
-            if self.kernel == "rbf":     # -r2 / 2 = a . b - |b|^2 / 2 - |a|^2 / 2
-                self._fast = (self._b.T.copy(), -0.5 * self._b2, self.signal * self.alpha, 1.0 / self.length_scales)
-            else:
-                self._fast = (-2.0 * self._b.T, self._b2, self.signal * self.alpha, 1.0 / self.length_scales)
-        bt, b2, alpha, inv = self._fast
-        out = np.empty((len(u), self.alpha.shape[1]))
-        block = max(16, min(2048, 2 ** 17 // max(self.n_train, 1)))   # cross-kernel blocks that stay in cache
-        for s in range(0, len(u), block):
-            a = u[s:s + block] * inv
-            r2 = a @ bt
-            r2 += b2
-            if self.kernel == "rbf":   # (rounding may leave -r2 / 2 a hair above 0: exp is then 1 + 1e-16)
-                r2 -= 0.5 * np.einsum("ij,ij->i", a, a)[:, None]
-                np.exp(r2, out=r2)
-            else:   # (1 + r + r^2 / 3) exp(-r), r = sqrt(5 r2)
-                r2 += np.einsum("ij,ij->i", a, a)[:, None]
-                np.maximum(r2, 0.0, out=r2)
-                r2 *= 5.0
-                r = np.sqrt(r2 + _EPS)
-                r2 *= 1.0 / 3.0
-                r2 += r
-                r2 += 1.0
-                np.negative(r, out=r)
-                np.exp(r, out=r)
-                r2 *= r
-            np.matmul(r2, alpha, out=out[s:s + block])
-        return out
+        return kernel_times(u / self.length_scales, self._b, self._b2, self.signal * self.alpha, self.kernel)
 
     def predict_std(self, x, check_range: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Mean and predictive standard deviation, both (n, n_outputs), in output units."""
@@ -120,7 +82,7 @@ class KrigingSurrogate(Surrogate):
         z = self.features(x)
         u = self.to_model(x, z)
         mean = self._finish(self._predict_unit(u), x, z)
-        ks = self._cross(u)
+        ks = kernel_matrix(u / self.length_scales, self._b, self.signal, self.kernel)
         v = solve_triangular(self.cholesky(), ks.T, lower=True, check_finite=False)
         var = np.maximum(self.signal - np.einsum("ij,ij->j", v, v), 0.0)
         std = np.sqrt(var)[:, None] * self.y_scale
@@ -131,8 +93,7 @@ class KrigingSurrogate(Surrogate):
     def cholesky(self) -> np.ndarray:
         """Lower Cholesky factor of K + nugget I (n, n), built on first use."""
         if self._chol is None:
-            r2 = self._b2[:, None] + self._b2[None, :] - 2.0 * (self._b @ self._b.T)
-            kmat = self._k(np.maximum(r2, 0.0))
+            kmat = kernel_matrix(self._b, None, self.signal, self.kernel)
             kmat[np.diag_indices_from(kmat)] += self.nugget
             self._chol = np.linalg.cholesky(kmat)
         return self._chol
@@ -160,7 +121,7 @@ class KrigingSurrogate(Surrogate):
         if self.split:
             new_ys[:, 0:3] = 0.0
         ys = np.vstack([self.alpha_targets(), new_ys])
-        alpha, chol = _solve(u, ys, self.length_scales, self.signal, self.nugget, self.kernel)
+        alpha, chol = solve_kernel(u, ys, self.length_scales, self.signal, self.nugget, self.kernel)
         info = dict(self.info, n_train=len(u), n_added=self.info.get("n_added", 0) + len(np.atleast_2d(x)))
         new = KrigingSurrogate(u, alpha, self.length_scales, self.signal, self.nugget, self.kernel,
                                self.lower, self.upper, self.y_mean, self.y_scale, self.problem,
@@ -193,18 +154,47 @@ class KrigingSurrogate(Surrogate):
                    header["input_names"], header["info"], **kwargs)
 
 
-def _kernel_matrix(u, length_scales, signal, kernel):
-    b = u / length_scales
-    b2 = np.einsum("ij,ij->i", b, b)
-    r2 = np.maximum(b2[:, None] + b2[None, :] - 2.0 * (b @ b.T), 0.0)
+def _kernel(r2, kernel, out=None):
+    """Kernel values of squared scaled distances r2 (modified in place when ``out`` is r2)."""
     if kernel == "rbf":
-        return signal * np.exp(-0.5 * r2)
-    r = np.sqrt(5.0 * r2 + _EPS)
-    return signal * (1.0 + r + r * r / 3.0) * np.exp(-r)
+        return np.exp(-0.5 * r2, out=out)
+    r = np.sqrt(5.0 * r2 + _EPS)   # (1 + r + r^2 / 3) exp(-r), r = sqrt(5 r2)
+    out = np.multiply(r2, 5.0 / 3.0, out=out)
+    out += r
+    out += 1.0
+    np.negative(r, out=r)
+    np.exp(r, out=r)
+    out *= r
+    return out
 
 
-def _solve(u, ys, length_scales, signal, nugget, kernel):
-    kmat = _kernel_matrix(u, length_scales, signal, kernel)
+def kernel_matrix(a, b=None, signal=1.0, kernel="matern52") -> np.ndarray:
+    """Kernel matrix s2 k(a_i, b_j) (n, m) of inputs already divided by the length scales (b = a if None)."""
+    b = a if b is None else b
+    r2 = np.einsum("ij,ij->i", a, a)[:, None] + np.einsum("ij,ij->i", b, b)[None, :] - 2.0 * (a @ b.T)
+    np.maximum(r2, 0.0, out=r2)
+    return signal * _kernel(r2, kernel, out=r2)
+
+
+def kernel_times(a, b, b2, alpha, kernel) -> np.ndarray:
+    """k(a, b) @ alpha (n, outputs) for inputs divided by the length scales, ``b2`` = |b_j|^2, in
+    cross-kernel blocks of rows that stay in cache (the signal variance folded into alpha)."""
+    out = np.empty((len(a), alpha.shape[1]))
+    block = max(16, min(2048, 2 ** 17 // max(len(b), 1)))
+    bt = -2.0 * b.T
+    for s in range(0, len(a), block):
+        rows = a[s:s + block]
+        r2 = rows @ bt
+        r2 += b2
+        r2 += np.einsum("ij,ij->i", rows, rows)[:, None]
+        np.maximum(r2, 0.0, out=r2)
+        np.matmul(_kernel(r2, kernel, out=r2), alpha, out=out[s:s + block])
+    return out
+
+
+def solve_kernel(u, ys, length_scales, signal, nugget, kernel):
+    """alpha = (K + nugget I)^-1 ys and the lower Cholesky factor of K + nugget I, at scaled inputs u."""
+    kmat = kernel_matrix(u / length_scales, None, signal, kernel)
     kmat[np.diag_indices_from(kmat)] += nugget
     try:
         c, low = cho_factor(kmat, lower=True, check_finite=False)
@@ -257,7 +247,7 @@ def fit_kriging(samples, problem: dict, input_names, kernel: str = "matern52", n
     length_scales = np.asarray(gp.kernel_.k1.k2.length_scale, dtype=float)
     nugget = max(float(gp.kernel_.k2.noise_level), min_nugget)
     t1 = time.perf_counter()
-    alpha, chol = _solve(u, ys, length_scales, signal, nugget, kernel)
+    alpha, chol = solve_kernel(u, ys, length_scales, signal, nugget, kernel)
     correlation = sample_correlation(u, length_scales, kernel, rng)
     info = {"kernel": kernel, "sample_correlation": correlation,
             "uninformative": bool(correlation < UNINFORMATIVE_CORRELATION), "n_train": int(len(u)), "n_hyper": int(len(sub)), "restarts": int(restarts),
@@ -290,7 +280,7 @@ def sample_correlation(u, length_scales, kernel, rng=None, n: int = 2000) -> flo
     if len(u) < 2:
         return 0.0
     sub = u if len(u) <= n else u[rng.choice(len(u), n, replace=False)]
-    k = _kernel_matrix(sub, length_scales, 1.0, kernel)
+    k = kernel_matrix(sub / length_scales, None, 1.0, kernel)
     np.fill_diagonal(k, 0.0)
     return float(np.median(k.max(axis=1)))
 
