@@ -54,12 +54,13 @@ def main() -> int:
         tmp = Path(tmp)
         fixed = tmp / "rra_q_degrees.sto"
         fixed.write_text(kin.read_text().replace("inDegrees=no", "inDegrees=yes", 1))
-        ours = []
+        ours, runs = [], []
         for _ in range(max(args.repeats, 1)):
             start = time.perf_counter()
-            res = run_cmc_setup(setup, tmp / "knee_ocp", model_file=model, desired_kinematics_file=kin,
-                                kinematics_in_degrees=True, time_range=(t0, t1))
+            runs.append(run_cmc_setup(setup, tmp / "knee_ocp", model_file=model, desired_kinematics_file=kin,
+                                      kinematics_in_degrees=True, time_range=(t0, t1)))
             ours.append(time.perf_counter() - start)
+        res = runs[int(np.argsort(ours)[len(ours) // 2])]   # the median run (its QP and integration seconds)
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
             t_osim = pool.submit(run_cmc_tool, str(setup), str(model), str(fixed), str(tmp / "osim"), t0, t1).result()
@@ -79,7 +80,10 @@ def main() -> int:
     print(f"knee_ocp        : {t_ours:8.2f} s  ({t_ours / max(n, 1):.3f} s per window, median of {len(ours)}: "
           f"{min(ours):.2f}-{max(ours):.2f} s; QP {res.solve_seconds:.2f} s, forward integration "
           f"{res.integrate_seconds:.2f} s)")
-    print(f"  forward integrator: {res.integrator}")
+    statement = dict(res.integrator)
+    predictor = statement.pop("muscle_predictor", None)
+    print(f"  forward integrator: {statement}")
+    print(f"  muscle predictor: {predictor}")
     print(f"ratio OpenSim / knee_ocp: {t_osim / t_ours:.1f}x")
     rows = p_ref.time > t0 + 0.02
     ours = np.abs(res.position_error[1:]).max(axis=0)

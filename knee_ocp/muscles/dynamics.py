@@ -145,8 +145,10 @@ class ThelenDynamics:
         f_al)`` alone: ``phi = (r - 1) / (1 + r / af)`` (concentric, ``r <= 1``), ``(r - 1) / (ecc
         (flen - r))`` (eccentric), and the tangents at ``r = 0`` below and at the threshold ``r =
         fv_linear_extrap_threshold flen`` beyond (OpenSim's linear extrapolations)."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = afalfv / (a * fal)
+        # (trial fibre lengths far beyond any physiological one: f_al underflows, the passive force is
+        # capped near exp(700); the ratio is then huge or infinite, its sign right)
+        with np.errstate(over="ignore"):
+            r = afalfv / np.maximum(a * fal, 1e-300)
         rr = np.minimum(np.maximum(r, 0.0), self._fv_top)
         conc = rr <= 1.0
         den = np.where(conc, 1.0 + rr * self._inv_af, self._ecc * (self.flen - rr))

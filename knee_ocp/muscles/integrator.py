@@ -9,22 +9,30 @@ its fibre length. So:
   t_deact`` is a Riccati equation, ``a(t) = (0.5 + E u) / (E - 1.5)`` with ``E = (0.5 + 1.5 a_0) /
   (a_0 - u) exp((0.5 + 1.5 u) t / t_deact)``; activating, ``da/dt = (u - a) / (t_act (0.5 + 1.5 a))``
   separates into ``-(0.5 + 1.5 u) ln s + 1.5 (u - a_0)(s - 1) = t / t_act`` for ``s = (u - a) / (u -
-  a_0)``, solved by Newton's method from the left of its root (the function is convex: monotone
-  quadratic convergence). Valid while ``a_0`` and ``u`` lie in ``[a_min, 1]`` (the clamps of the
+  a_0)``, solved for ``ln s`` by four Halley iterations (:class:`ActivationPath`; to rounding,
+  against DOP853 at 1e-12). Valid while ``a_0`` and ``u`` lie in ``[a_min, 1]`` (the clamps of the
   activation rate then never act); :meth:`MuscleIntegrator.supports` says so.
-- **Fibre length** by Alexander's three-stage, L-stable, stiffly accurate SDIRK of order 3 (Hairer &
-  Wanner, Solving ODEs II, IV.6, ``gamma = 0.4358665215``), one step size for the whole batch, the
-  error estimated against an embedded order-2 solution ``(b_1, b_2, 0)`` filtered by ``(1 - h gamma
-  J)^-1`` (the stiff components' estimate, as Hairer's codes do), steps adapted by
-  ``0.9 err^(-1/3)``. Each stage is a scalar equation per muscle, solved by Newton's method with the
-  fibre speed's slope in closed form (:meth:`ThelenDynamics.fiber_velocity_slopes`).
+- **Fibre length** by Radau IIA of order 5 (Hairer & Wanner, Solving ODEs II, IV.5 and IV.8), one
+  step size for the whole batch. The three stages of a muscle are a 3 x 3 system; it is solved by
+  Newton's method with every stage's own slope of the fibre speed, in closed form
+  (:meth:`~knee_ocp.muscles.dynamics.ThelenDynamics.fiber_velocity_slopes`), by cofactors
+  (:class:`_StageMatrix`), from the last step's collocation polynomial extrapolated. Error:
+  Hairer & Wanner's embedded estimate ``(mu/h - J)^-1 (f(y_n) + E Z / h)`` (filtered once more at
+  a first step or after a rejection); steps ``0.9 err^(-1/4)``, at most 3x larger. Tolerance per
+  muscle: ``atol_fiber l_opt + rtol l_m`` and, where the tendon is stiff, the fibre length that
+  moves the tendon force by ``atol_force + rtol F``.
 - **Sensitivities** ``d/du`` of the final activation, fibre length and tendon force (each muscle
-  by its own excitation) come with the stages: differentiating a stage equation gives its
-  derivative through the same ``1 - h gamma J``, at no further evaluation of the dynamics.
+  by its own excitation) come with the stages: the collocation equations differentiated give
+  ``(A^-1/h - J_i) dZ = J_i S + dg/da_i da_i/du``, the same 3 x 3 systems, at no further
+  evaluation of the dynamics.
+- **Replay**: an integration can take the step sizes of an earlier one over the same interval,
+  without error control, so that a root search on the excitations sees one discretisation (its
+  forces smooth in ``u``) rather than step sequences that change with ``u``.
 
-Tolerances as SciPy's: a step is accepted when every fibre-length error is below ``atol + rtol
-|l_m|`` with ``atol = atol_fiber * l_opt``. Checked against SciPy's Radau at a tight tolerance
-(``tests/test_cmc.py``).
+Checked against SciPy's Radau at rtol 1e-11 and its sensitivities against central differences
+(``tests/test_cmc.py``). CMC's predictor calls it with ``rtol`` 100x the setup's integrator
+tolerance (1e-4 on gait2392) and ``atol_force`` 0.2 N: about 11 steps and 31 evaluations of the
+dynamics per 0.01 s window, tendon forces within 0.03 N of Radau at 1e-11.
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MuscleIntegrator", "MuscleSolution", "ActivationPath", "activation_at"]
+__all__ = ["ActivationPath", "MuscleIntegrator", "MuscleSolution"]
 
 _S6 = 6.0 ** 0.5
 # Radau IIA of order 5 (Hairer & Wanner, Solving ODEs II, IV.5, table 5.6)
@@ -42,14 +50,9 @@ _A = np.array([[(88.0 - 7.0 * _S6) / 360.0, (296.0 - 169.0 * _S6) / 1800.0, (-2.
                [(296.0 + 169.0 * _S6) / 1800.0, (88.0 + 7.0 * _S6) / 360.0, (-2.0 - 3.0 * _S6) / 225.0],
                [(16.0 - _S6) / 36.0, (16.0 + _S6) / 36.0, 1.0 / 9.0]])
 _A_INV = np.linalg.inv(_A)
-# A^-1 = V diag(D) V^-1: one real eigenvalue and a complex pair (the Newton iteration's decoupling)
-_D, _V = np.linalg.eig(_A_INV)
-_ORDER = np.argsort(np.abs(_D.imag))
-_D, _V = _D[_ORDER], _V[:, _ORDER]
-if _D[1].imag < 0:
-    _D[[1, 2]], _V[:, [1, 2]] = _D[[2, 1]], _V[:, [2, 1]]
-_V_INV = np.linalg.inv(_V)
-_MU_REAL = float(_D[0].real)
+# the real eigenvalue of A^-1 (the error estimate's matrix mu / h - J)
+_EIGENVALUES = np.linalg.eigvals(_A_INV)
+_MU_REAL = float(_EIGENVALUES[np.argmin(np.abs(_EIGENVALUES.imag))].real)
 # the embedded error estimate (Hairer & Wanner IV.8, eq. 8.19-8.20) in the form
 # err = (mu / h - J)^-1 (f(y_n) + E . Z / h)
 _E = np.array([-13.0 - 7.0 * _S6, -13.0 + 7.0 * _S6, -1.0]) / 3.0
@@ -117,11 +120,6 @@ class ActivationPath:
         return a, da
 
 
-def activation_at(a0, u, dt, t_act, t_deact, sensitivity=False):
-    """Activation after ``dt`` (s) at constant excitation ``u`` from ``a0`` (:class:`ActivationPath`)."""
-    return ActivationPath(a0, u, t_act, t_deact)(dt, sensitivity)
-
-
 @dataclass
 class MuscleSolution:
     """Muscle states at the end of an interval, ``(k, n_muscles)`` each (``k`` candidate excitations).
@@ -151,6 +149,11 @@ class MuscleIntegrator:
     rtol : float
     atol_fiber : float
         Absolute fibre-length tolerance in optimal fibre lengths.
+    atol_force : float, N
+        Absolute tendon-force tolerance (the fibre length it allows is tighter where the tendon is
+        stiff).
+
+    ``newton_iterations`` and ``newton_failures`` count over the integrations so far.
     """
 
     def __init__(self, dynamics, rtol=1e-6, atol_fiber=1e-5, atol_force=1e-3):
@@ -184,8 +187,8 @@ class MuscleIntegrator:
 
         ``steps``: the step sizes of an earlier integration over the same interval, taken again
         without error control (a root search on the excitations then sees one discretisation,
-        smooth in ``u``, instead of step sequences that change with it); a step whose Newton
-        iteration does not converge is halved and the rest adapted."""
+        smooth in ``u``, instead of step sequences that change with it); should a step's Newton
+        iteration not converge, it is cut to 0.3 of itself and the rest adapted."""
         dyn = self.dynamics
         slopes = dyn.fiber_velocity_slopes
         u = np.atleast_2d(np.asarray(u, float))

@@ -834,7 +834,7 @@ class ComputedMuscleControl:
         same steps: one discretisation, smooth in ``u``). The force is not smooth at ``u = a0``
         (activation and deactivation time constants), so the search keeps to the side of it where
         the root is: the first iterate inverts the cubic Hermite interpolant of that segment's
-        ends (values and slopes); each round integrates the unconverged muscles only, and a Newton
+        ends (values and slopes) in the final activation (:meth:`_first_excitation`); each round integrates the unconverged muscles only, and a Newton
         step that leaves the bracket kept so far falls back to the bracket's secant. Muscles whose
         force range is below 1 N (``small``) stay at their lower bound. Stops at
         ``_ROOT_TOLERANCE`` or after ``_NEWTON_ROUNDS`` rounds (the residual left is reported)."""
@@ -852,7 +852,7 @@ class ComputedMuscleControl:
         upper = err[1] < 0.0
         x_a, e_a, d_a = (np.where(upper, v[1], v[0]) for v in (xs, err, ds))
         x_b, e_b, d_b = (np.where(upper, v[2], v[1]) for v in (xs, err, ds))
-        x = _hermite_root(x_a, x_b, e_a, e_b, d_a, d_b)
+        x = self._first_excitation(states.activation, t1 - t0, x_a, x_b, e_a, e_b, d_a, d_b)
         for _ in range(_NEWTON_ROUNDS):
             todo = (np.abs(best_e) > _ROOT_TOLERANCE) & ~small & (e_a < 0.0) & (e_b > 0.0)
             if not todo.any():
@@ -877,6 +877,27 @@ class ComputedMuscleControl:
         residual = np.where(small, 0.0, np.abs(best_e))
         controls[:nm] = best_x
         return controls, MuscleStates(best_a, best_l), float(residual.max(initial=0.0))
+
+    def _first_excitation(self, a0, span, x_a, x_b, e_a, e_b, d_a, d_b):
+        """The search's first excitations: the force is nearly linear in the final activation
+        ``a_1(u)`` (exact, :class:`~knee_ocp.muscles.integrator.ActivationPath`), far less in ``u``
+        (the activation's time constant grows with it); so the cubic Hermite interpolant of the
+        bracket's ends is inverted in ``a_1``, and ``u`` follows from ``a_1(u) = a_1*`` by Newton's
+        method on the closed form (in the bracket)."""
+        from knee_ocp.muscles.integrator import ActivationPath
+
+        dyn = self.dynamics
+        ends = ActivationPath(a0, np.vstack([x_a, x_b]), dyn.t_act, dyn.t_deact)(span, True)
+        (a_a, a_b), (s_a, s_b) = ends
+        with np.errstate(invalid="ignore", divide="ignore"):
+            alpha = _hermite_root(a_a, a_b, e_a, e_b, d_a / s_a, d_b / s_b)
+            x = x_a + (alpha - a_a) / np.where(a_b > a_a, a_b - a_a, 1.0) * (x_b - x_a)
+        x = np.clip(np.nan_to_num(x, nan=0.5 * (x_a + x_b)), x_a, x_b)
+        for _ in range(4):
+            a, slope = ActivationPath(a0, x, dyn.t_act, dyn.t_deact)(span, True)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = np.where(slope > 0.0, np.clip(x - (a - alpha) / slope, x_a, x_b), x)
+        return x
 
     # -- forward simulation -------------------------------------------------------------------------
     def simulate(self, t0, t1, qc, vc, states, u_prev, u_new, t_eval):
@@ -1114,7 +1135,9 @@ class ComputedMuscleControl:
 
     def integrator_statement(self, n_windows=0) -> dict:
         """The forward integration as run: method, tolerances and (over the windows so far) the
-        multibody-term evaluations per window and the largest distance from the nodes."""
+        multibody-term evaluations per window and the largest distance from the nodes; and the
+        predictor's muscle integration (``muscle_predictor``: method, tolerances, integrations and
+        steps, rejected ones included)."""
         out = {"method": "RK45 (scipy solve_ivp), multibody terms at nodes" if self.method == "RK45-nodes" else
                f"{self.method} (scipy solve_ivp)", "rtol": self.rtol,
                "atol": {"coordinates_speeds_activations": self.rtol * 1e-2, "fiber_length_m": self.rtol * 1e-4},
@@ -1123,6 +1146,15 @@ class ComputedMuscleControl:
             out.update(nodes_per_window=int(len(_NODES)), node_tolerance=_NODE_TOLERANCE, max_passes=_MAX_PASSES,
                        max_node_deviation=float(self.node_deviation), max_node_mismatch=float(self.node_mismatch),
                        windows_integrated_with_full_terms=int(self.node_fallbacks))
+        if self.muscle_method == "Radau-muscles" and self.muscle_integrator is not None:
+            mi = self.muscle_integrator
+            out["muscle_predictor"] = {
+                "method": "Radau IIA, exact activations (knee_ocp.muscles.integrator), Newton excitation search",
+                "rtol": mi.rtol, "atol_force_N": mi.atol_force, "atol_fiber_optimal_lengths": _MUSCLE_ATOL_FIBER,
+                "integrations": int(self.muscle_integrations),
+                "steps_per_integration": self.muscle_steps / max(self.muscle_integrations, 1)}
+        else:
+            out["muscle_predictor"] = {"method": "BDF (scipy solve_ivp), secant excitation search", "rtol": 1e-6}
         return out
 
     # -- a whole run --------------------------------------------------------------------------------
