@@ -1,6 +1,6 @@
 """CMC6 (quasi-static 6-DOF knees) against CMC1 and static optimization on the default model's gait trial.
 
-    python benchmarks/bench_cmc6.py [--start 0.0] [--end 1.05] [--out DIR]
+    python benchmarks/bench_cmc6.py [--start 0.0] [--end 1.05] [--out DIR] [--no-forward]
 
 The normative walking trial of the demo (``knee_ocp.default_model.trial``, written for the hinge
 model) and the demo's reserves (``knee_ocp.demo.gait.write_demo_force_set``), every free coordinate
@@ -12,6 +12,9 @@ tracked (``tracking_tasks``, kp 100, kv 20), desired kinematics low-pass filtere
 - CMC6: the same model with 6-DOF knees (ligaments, implant elastic-foundation contact, free
   patellae), ``run_cmc(..., knees=...)``: secondary coordinates in quasi-static equilibrium at every
   window start; the contact force (total, medial, lateral compartments) from the elastic foundation;
+- CMC6 forward (``knee_mode="forward"``, :mod:`knee_ocp.solvers.cmc6_forward`): the same knees'
+  secondary coordinates integrated with their inertia (Radau on the whole state), contact at every
+  output sample; compared with the quasi-static mode at its window starts;
 - SO: static optimization and the joint reaction on the hinge model.
 
 Printed: seconds per window of CMC1 and CMC6 measured in the same run (and their ratio; CMC6's time
@@ -44,6 +47,7 @@ def main() -> int:
     ap.add_argument("--start", type=float, default=0.0)
     ap.add_argument("--end", type=float, default=1.05)
     ap.add_argument("--out", help="keep the results here (default: a temporary folder)")
+    ap.add_argument("--no-forward", action="store_true", help="leave out CMC6's forward-dynamics mode")
     args = ap.parse_args()
     import pinocchio as pin
 
@@ -82,6 +86,13 @@ def main() -> int:
         c6 = run_cmc(model, paths["coordinates"], tracking_tasks(model, 100.0, knees), None, [reserves],
                      out_dir=root / "cmc6", name="cmc6", knees=knees, **common)
         s6 = time.perf_counter() - t
+        fd, sf = None, float("nan")
+        if not args.no_forward:
+            t = time.perf_counter()
+            fd = run_cmc(model, paths["coordinates"], tracking_tasks(model, 100.0, knees), None, [reserves],
+                         out_dir=root / "cmc6_forward", name="cmc6_forward", knees=knees, knee_mode="forward",
+                         **common)
+            sf = time.perf_counter() - t
         # SO
         so = run_static_optimization(hinge, paths["coordinates"], paths["external_loads"], [reserves])
         jr_so = run_joint_reaction(hinge, paths["coordinates"], so, paths["external_loads"], [reserves],
@@ -99,11 +110,21 @@ def main() -> int:
           f"{c6.integrate_seconds:.1f} s, knee equilibria {c6.knee_seconds:.1f} s = "
           f"{c6.knee_seconds / max(n6, 1):.3f} s per window)")
     print(f"seconds per window CMC6 / CMC1: {(s6 / max(n6, 1)) / (s1 / max(n1, 1)):.2f}")
+    if fd is not None:
+        nf = len(fd.windows)
+        print(f"CMC6 (forward knees)      : {nf} windows, {len(fd.infeasible_windows)} infeasible, {sf:7.1f} s, "
+              f"{sf / max(nf, 1):.3f} s per window (QP {fd.solve_seconds:.1f} s, integration "
+              f"{fd.integrate_seconds:.1f} s = {fd.integrate_seconds / max(nf, 1):.3f} s per window, knee "
+              f"linearisations and samples {fd.knee_seconds:.1f} s)")
+        print(f"  integrator: {fd.integrator['method']}; rtol {fd.integrator['rtol']:g}; "
+              f"{fd.integrator['right_hand_sides_per_window']:.0f} right-hand sides and "
+              f"{fd.integrator['jacobians_per_window']:.1f} Jacobians per window")
+        print(f"seconds per window CMC6 forward / quasi-static: {(sf / max(nf, 1)) / (s6 / max(n6, 1)):.2f}")
     for k in c6.knees:
         print(f"  {k.name}: {k.time.size} equilibria, {int(np.sum(~k.converged))} not converged, largest residuals "
               f"{k.max_force.max():.2g} N, {k.max_moment.max():.2g} N m; iterations mean {k.iterations.mean():.1f}, "
               f"max {k.iterations.max()}")
-    for label, res in (("CMC1", c1), ("CMC6", c6)):
+    for label, res in (("CMC1", c1), ("CMC6", c6)) + ((("CMC6 fwd", fd),) if fd is not None else ()):
         err = np.degrees(np.abs(res.position_error).max(axis=0))
         worst = np.argsort(err)[::-1][:3]
         knee_err = {n: np.degrees(np.abs(res.position_error[1:, res.task_names.index(n)]))
@@ -131,7 +152,31 @@ def main() -> int:
                 print(f"knee_{side:<3}{phase:<8}{label:<7}{v[sel, 0].max():>7.2f}{v[sel, 0].mean():>7.2f}"
                       f"{v[sel, 1].mean():>8.2f}{v[sel, 2].mean():>8.2f}{rms:>7}{r2:>7}")
     print("(medial/lateral: CMC6 the insert's compartments, CMC1 and SO the frontal-moment split; means)")
+    if fd is not None:
+        _forward_against_quasi_static(fd, c6)
     return 0
+
+
+def _forward_against_quasi_static(fd, qs):
+    """The forward mode at the quasi-static mode's window starts: contact and secondary coordinates."""
+    bw = qs.body_weight
+    print("\nCMC6 forward against quasi-static at the quasi-static window starts")
+    print(f"{'knee':<8}{'part':<9}{'fwd mean':>9}{'qs mean':>9}{'RMS d':>8}{'max |d|':>9}{'RMS d/mean':>11}{'R2':>7}  (BW)")
+    for f, q, kn in zip(fd.knees, qs.knees, fd.controller.knees):
+        k = np.array([int(np.argmin(np.abs(f.time - t))) for t in q.time])
+        ok = np.abs(f.time[k] - q.time) < 1e-9
+        for j, part in enumerate(("total", "medial", "lateral")):
+            a, b = f.tibiofemoral[k[ok], j] / bw, q.tibiofemoral[ok, j] / bw
+            d = a - b
+            rms = float(np.sqrt(np.mean(d ** 2)))
+            print(f"{f.name:<8}{part:<9}{a.mean():>9.3f}{b.mean():>9.3f}{rms:>8.3f}{np.abs(d).max():>9.3f}"
+                  f"{rms / b.mean():>11.3f}{coefficient_of_determination(a, b):>7.3f}")
+        d = f.secondary[k[ok]] - q.secondary[ok]
+        rot = kn.knee.rotational
+        rms = np.sqrt(np.mean(d ** 2, axis=0))
+        print(f"  {f.name} secondary RMS / max difference: " + ", ".join(
+            f"{n} {v * (np.degrees(1) if r else 1e3):.2f}/{m * (np.degrees(1) if r else 1e3):.2f}"
+            + (" deg" if r else " mm") for n, v, m, r in zip(f.secondary_names, rms, np.abs(d).max(axis=0), rot)))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """CMC6 (quasi-static 6-DOF knee) on the JAM DM model's gait trial, against static optimization.
 
     python benchmarks/bench_cmc6_dm.py [--shared ../shared/data] [--start 2.42] [--end 3.12] [--out DIR]
+                                       [--forward-windows 3]
 
 Grand Challenge patient DM (right TKA; ``jam/gc6-dm``): ``DM.osim`` (6-DOF right knee with 149
 ligament bundles and the implant's elastic-foundation contacts, free patella; 44 right-leg muscles),
@@ -22,7 +23,11 @@ pelvis residuals (the file's own ``pelvis_*_reserve``, optimal force 1 N or N m:
 2. CMC6: ``run_cmc(..., knees=[right knee])``, every free coordinate tracked (``tracking_tasks``, kp
    100, kv 20), desired kinematics filtered at 6 Hz, the left patella locked (nothing acts on it),
    the first equilibrium from the seated pose.
-3. SO: static optimization at CMC6's window starts with the knee condensed as in CMC6's windows, and
+3. CMC6 forward (``knee_mode="forward"``, :mod:`knee_ocp.solvers.cmc6_forward`) over the first
+   ``--forward-windows`` windows from ``--start`` (its windows cost tens of seconds on DM): seconds per
+   window, the integrator's work, and its contact and secondary coordinates against the
+   quasi-static run's at the same window starts.
+4. SO: static optimization at CMC6's window starts with the knee condensed as in CMC6's windows, and
    the knee's contact from its equilibrium under SO's muscle forces
    (:meth:`~knee_ocp.solvers.cmc6.QuasiStaticKneeCMC.static_optimization`).
 
@@ -70,6 +75,8 @@ def main() -> int:
     ap.add_argument("--start", type=float, default=2.42)
     ap.add_argument("--end", type=float, default=3.12)
     ap.add_argument("--out", help="keep the results here (default: a temporary folder)")
+    ap.add_argument("--forward-windows", type=int, default=3,
+                    help="windows of CMC6's forward-dynamics mode from --start (0: none)")
     args = ap.parse_args()
     import pinocchio as pin
 
@@ -97,6 +104,15 @@ def main() -> int:
                       knee_start=seat, out_dir=out / "cmc6", name="dm", progress=True)
         s6 = time.perf_counter() - t
         so = res.controller.static_optimization()
+        fd = None
+        if args.forward_windows > 0:
+            t_f = args.start + 0.03 + (args.forward_windows + 1) * 0.01 + 1e-9
+            t = time.perf_counter()
+            fd = run_cmc(model, ik["mot"], tracking_tasks(model, 100.0, [knee]), None,
+                         [root / "DM_reserve_actuators.xml"], external_loads=loads, time_range=(args.start, t_f),
+                         lowpass_hz=6.0, knees=[knee], knee_start=seat, out_dir=out / "cmc6_forward", name="dm",
+                         progress=True, knee_mode="forward")
+            sf = time.perf_counter() - t
     bw = res.body_weight
     n = len(res.windows)
     print(f"CPU {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
@@ -156,7 +172,36 @@ def main() -> int:
         rmse = np.sqrt(np.mean((a[:, j] - b[:, j]) ** 2))
         print(f"CMC6 vs SO {part:<8}: RMSE {rmse:.2f} BW, R2 {coefficient_of_determination(a[:, j], b[:, j]):.2f}")
     print("(DM has no measured knee forces in this data set; medial/lateral: the insert's compartments)")
+    if fd is not None:
+        _forward(fd, sf, res, k6, bw)
     return 0
+
+
+def _forward(fd, seconds, qs, k6, bw):
+    """CMC6's forward mode against the quasi-static run at the same window starts."""
+    n = len(fd.windows)
+    kf = fd.knees[0]
+    print(f"\nCMC6 forward: {n} windows, {len(fd.infeasible_windows)} infeasible, {seconds:.1f} s = "
+          f"{seconds / max(n, 1):.2f} s per window (integration {fd.integrate_seconds / max(n, 1):.2f} s per window; "
+          f"{fd.integrator['right_hand_sides_per_window']:.0f} right-hand sides, "
+          f"{fd.integrator['jacobians_per_window']:.1f} Jacobians per window; {fd.integrator['method']}, rtol "
+          f"{fd.integrator['rtol']:g})")
+    knee_err = np.degrees(np.abs(fd.position_error[1:, fd.task_names.index("knee_flex_r")]))
+    print(f"  knee_flex_r |pErr| max {knee_err.max():.2f} deg (quasi-static over the same windows "
+          f"{np.degrees(np.abs(qs.position_error[1:n + 1, qs.task_names.index('knee_flex_r')])).max():.2f})")
+    rot = fd.controller.knees[0].knee.rotational
+    print(f"{'t s':>7}{'fwd tot':>9}{'med':>7}{'lat':>7}{'qs tot':>9}{'med':>7}{'lat':>7}{'d %':>7}  secondary |d| max")
+    for i, t in enumerate(k6.time[:n]):
+        j = int(np.argmin(np.abs(kf.time - t)))
+        if abs(kf.time[j] - t) > 1e-9:
+            continue
+        a, b = kf.tibiofemoral[j], k6.tibiofemoral[i]
+        d = np.abs(kf.secondary[j] - k6.secondary[i])
+        print(f"{t:7.3f}{a[0]:9.0f}{a[1]:7.0f}{a[2]:7.0f}{b[0]:9.0f}{b[1]:7.0f}{b[2]:7.0f}"
+              f"{100 * (a[0] - b[0]) / b[0]:7.2f}  "
+              + ", ".join(f"{nm} {v * (np.degrees(1) if r else 1e3):.2f}" for nm, v, r in zip(kf.secondary_names, d, rot)))
+    print(f"  (translations mm, rotations deg; forward contact at every output sample: peak "
+          f"{np.nanmax(kf.tibiofemoral[:, 0]) / bw:.2f} BW over {kf.time.size} samples)")
 
 
 if __name__ == "__main__":

@@ -196,7 +196,7 @@ def test_reintegrating_the_reported_controls_reproduces_the_secondary_coordinate
     assert worst["flexion_deg"] < 1e-3 and worst["fibre_m"] < 1e-6
 
 
-def test_contact_and_secondary_coordinates_close_to_the_quasi_static_mode(forward, quasi_static):
+def test_contact_and_secondary_coordinates_close_to_the_quasi_static_mode(forward, quasi_static, knees):
     """At the quasi-static mode's window starts, the forward mode's tibiofemoral contact force (total,
     both knees) within 3 % of the quasi-static one (the loaded right knee carries about 3300 N, 4.5
     BW), the compartments within 5 % of the total (the patella's and tibia's inertia is small); the
@@ -207,14 +207,13 @@ def test_contact_and_secondary_coordinates_close_to_the_quasi_static_mode(forwar
     res, _ = forward
     qs = quasi_static
     assert qs.knee_model == "quasi-static"
-    for f, q in zip(res.knees, qs.knees):
+    for f, q, kn in zip(res.knees, qs.knees, knees[1]):
         k = [int(np.argmin(np.abs(res.time - t))) for t in q.time]
         np.testing.assert_allclose(res.time[k], q.time, atol=1e-9)
         total = q.tibiofemoral[:, 0]
         rel = np.abs(f.tibiofemoral[k, 0] - total) / total
         parts = np.abs(f.tibiofemoral[k, 1:] - q.tibiofemoral[:, 1:]).max(axis=1) / total
-        rot = np.array([n.startswith(("knee_add", "knee_rot", "patella_flex", "patella_rot", "patella_tilt"))
-                        for n in f.secondary_names])
+        rot = kn.rotational
         d = np.abs(f.secondary[k] - q.secondary)
         print(f"\n{f.name}: forward / quasi-static total contact {np.round(f.tibiofemoral[k, 0] / total, 4)}, "
               f"compartments {np.round(parts, 4)} of the total; secondary up to {d[:, ~rot].max() * 1e3:.3f} mm, "

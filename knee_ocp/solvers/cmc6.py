@@ -74,7 +74,8 @@ On DM's stance (``benchmarks/bench_cmc6_dm.py``) knee flexion stays within 0.75 
 without the continuity). The approximation
 left: the fibre-length steps at window starts (the fibres' shortening over the window is assigned
 at its end), so re-integrating the reported states does not reproduce them across window starts.
-A forward-dynamics option (secondary coordinates integrated, stiff) is not provided.
+The forward-dynamics option (the secondary coordinates integrated with their inertia, Radau) is
+:class:`~knee_ocp.solvers.cmc6_forward.ForwardDynamicsKneeCMC` (``knee-ocp cmc --knee-6dof forward``).
 """
 
 from __future__ import annotations
@@ -368,8 +369,9 @@ class KneeSeries:
 
 @dataclass
 class CMC6Result(CMCResult):
-    """A :class:`~knee_ocp.solvers.cmc.CMCResult` with the quasi-static knees (``knees``: one
-    :class:`KneeSeries` per knee) and the seconds spent in their equilibria."""
+    """A :class:`~knee_ocp.solvers.cmc.CMCResult` with the 6-DOF knees (``knees``: one
+    :class:`KneeSeries` per knee) and the seconds spent in their equilibria (``knee_model``
+    "quasi-static"; "forward": in their linearisations and the per-sample contact evaluations)."""
 
     knees: list = field(default_factory=list)
     knee_seconds: float = 0.0
@@ -442,6 +444,7 @@ class _Knee:
         self.dp = 0.0
         self.tau0 = 0.0
         self.f0 = np.zeros(self.cols.size)
+        self.gf = np.zeros((self.s.size, self.cols.size))   # G_F = dq_s/dF (the forward mode's prediction)
         self.history = []   # the linearisation of every recorded window start (static_optimization)
 
     def linearisation(self):
@@ -500,6 +503,7 @@ class _Knee:
         self.qs0, self.qp0 = qc[self.s] + shift, float(qc[self.p])
         self.gp = g[:, 0]
         self.e = c @ g[:, 1:]
+        self.gf = g[:, 1:]
         self.dp = float(j_lc[ns, ns] + c @ self.gp)
         self.tau0 = float((ev.tau_ligaments + sum(ev.tau_contacts, np.zeros(model.n_coordinates)))[self.p] + c @ shift)
         self.f0 = tension

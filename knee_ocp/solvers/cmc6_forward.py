@@ -15,27 +15,38 @@ reactions carried up the leg, the tracking law's accelerations, secondary accele
 on the secondary coordinates, ``K = dr_s/dq_s`` at fixed muscle forces, the knee's response over the
 window is taken as the linearised equilibrium ``q_s = q_s0 - K^-1 r_s + G_p d q_p + G_F d F``, and the
 ligaments' and contacts' load on flexion as ``tau_p0 + C (-K^-1 r_s) + D_p d q_p + E d F``
-(:meth:`~knee_ocp.solvers.cmc6._Knee.condense`). The tracked accelerations the QP constrains are
+(:meth:`~knee_ocp.solvers.cmc6._Knee.condense`). The controls' prediction of the window's end
+(the path lengths the excitations are solved along) moves the secondary coordinates along that
+tangent and by ``G_F`` times the knee muscles' tension change over the last window (extrapolated:
+the patella rides proximally as the quadriceps load up; without it the rectus femoris delivered
+4-5 % less than planned in loading response). The tracked accelerations the QP constrains are
 those of the tracked coordinates with the secondary ones following that response (the stated
 option: "linearise the knee's response over the window"). Why not the tracked rows of
 ``M^-1 (R F + tau - b)`` at the window's state: the quadriceps pull only the patella, whose 0.09 kg
 takes their force at first; their effect on knee flexion comes through the patellar tendon once the
-patella has moved, a millisecond later (the knee's stiff modes, hundreds of hertz), so the
-instantaneous rows give the quadriceps almost no moment about flexion and the QP would extend the
-knee with reserves. No equilibrium is solved after the first window (a linearisation costs one knee
+patella has moved, within a millisecond (the knee's stiff modes, up to 1-2 kHz), while the
+instantaneous rows see only the reaction on the femur: on the default model in loading response
+(t = 0.45 s) a vastus's newton accelerates knee flexion by -0.34 rad/s^2 in those rows against
++0.63 condensed (rectus femoris -0.53 / +0.41, biceps femoris long head +0.33 / -0.24): the wrong
+sign over the window. No equilibrium is solved after the first window (a linearisation costs one knee
 Jacobian: about 30 ms per knee), and nothing is reset at a window start: the states run on.
 
 **The forward simulation** of each window: SciPy's ``Radau`` (implicit, order 5, L-stable) on the
 whole state ``(q, v, activations, fibre lengths)`` with the full right-hand side at every
 evaluation (the paths, mass matrix, RNEA with the external loads, each knee's ligaments and
-elastic-foundation contacts) and ``rtol`` the setup's integrator tolerance; ``atol`` ``1e-2 rtol``
-on coordinates and activations, ``1e-4 rtol`` m on fibre lengths, and on speeds ``1e-2 rtol`` for
-the tracked coordinates, ``_SECONDARY_SPEED_ATOL`` for the secondary ones (their micrometre
-oscillations at hundreds of hertz move their speeds by millimetres per second). The Jacobian given
-to Radau: the knees' exact elastic-foundation and ligament stiffness
-(:func:`~knee_ocp.knee.equilibrium.knee_jacobian` on the secondary coordinates and flexion), the
-tendons' stiffness through the paths (``-R diag(dF/dl_mt) R^T``), the fibre states and their
-coupling to the skeleton; the mass matrix held at its value where the Jacobian is taken.
+elastic-foundation contacts) and ``rtol`` the setup's integrator tolerance (1e-5 by default);
+``atol`` ``1e-2 rtol`` on the tracked coordinates and the activations, ``rtol`` on the tracked
+speeds, ``_SECONDARY_ATOL`` = 1e-6 (m or rad) on the secondary coordinates and
+``_SECONDARY_SPEED_ATOL`` = 1e-3 on their speeds, ``1e-4 rtol`` m on fibre lengths. The Jacobian
+given to Radau (:meth:`ForwardDynamicsKneeCMC.jacobian`; within 0.1 % of central differences of the
+right-hand side): the knees' elastic-foundation and ligament stiffness
+(:func:`~knee_ocp.knee.equilibrium.knee_jacobian` on the secondary coordinates and flexion), their
+muscles' moment-arm change at the current tensions (``-sum F d2l/dq2``: the quadriceps on the
+patella's rotations, whose inertia is tiny), the tendons' stiffness through the paths
+(``-R diag(dF/dl_mt) R^T``), the fibre states and their coupling to the skeleton; the mass matrix
+where the Jacobian is taken. The stiffest modes are the patella's (up to about 1.2e4 rad/s, 1.8 kHz,
+on the default knee in loading response): Radau's steps follow their ringing, about 250 right-hand
+sides and 3 Jacobians per 0.01 s window on the default model in mid stance.
 
 Before the first window the knees are solved as the quasi-static mode solves them (the passive
 equilibrium before CMC's initialisation, then the loaded equilibrium at the first window start
@@ -50,10 +61,19 @@ net force and moment the ligaments, contacts and muscles leave on the secondary 
 their inertia, gravity and the leg's loads balance), ``converged`` True, ``iterations`` 0.
 
 Approximations (state them with results): the QP's model of the knee is linear over a window (its
-flexion load ``E d F`` and the tangent ``G_p``), the plant is not: the next window's linearisation
-corrects; the ligaments have no damping (their Blankevoort springs only) and the contacts none, so
-the stiff modes excited by the controls' steps at window starts ring on, damped by the muscles'
-force-velocity and the integrator only (micrometres; see ``benchmarks/bench_cmc6.py``).
+flexion load ``E d F`` and the tangent ``G_p``) and quasi-static in every secondary direction, the
+plant is neither: the next window's linearisation corrects the first, nothing the second. The
+ligaments have no damping (their Blankevoort springs only) and the contacts none, so the modes
+that the controls' steps at window starts excite ring on, damped only by the muscles'
+force-velocity: the stiff ones by micrometres (tens of newtons of contact force at about 1 kHz),
+the knee's softest, the tibia's axial rotation carrying the foot's inertia, by degrees. On short
+runs from mid stance (``tests/test_cmc6_forward.py``) the knees track within 0.06 degrees and the
+contact stays within 1.3 % of the quasi-static mode's; over the default model's whole gait cycle
+from heel strike (``benchmarks/bench_cmc6.py``) the first window's out-of-balance start (CMC's
+initialisation leaves the left foot accelerating at -1600 rad/s^2 about its subtalar axis) swings the
+left tibia's rotation by 2 degrees in 10 ms, the QP (which holds it quasi-static) does not see it
+coming, the left subtalar joint drifts by up to 31 degrees and the knees by up to 4.5 degrees: the
+forward mode is not yet fit for whole gait cycles.
 """
 
 from __future__ import annotations
@@ -107,6 +127,7 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
             kn.sim_data = kn.knee.create_data()     # the right-hand side's (the planner keeps kn.kdata)
             kn.jac_data = kn.ext.create_data()
             kn.sim_cols = np.array([self.free_pos[int(c)] for c in np.concatenate([kn.s, [kn.p]])], int)
+            kn.last_tension = None   # the knee muscles' tensions at the last window start
         self.secondary = np.concatenate([kn.s for kn in self.knees])
         self.secondary_pos = np.array([self.free_pos[int(c)] for c in self.secondary], int)
         rows = [model.independent.index(c) for c in self.free]
@@ -159,6 +180,10 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
             ev = evaluate_knee(kn.ext, kn.kdata, qc, kn.loads)
             kn.condense(qc, tension, self.settings, ev=ev, residual=ev.tau[kn.s])
             kn.tendons.springs = True
+        for kn in self.knees:   # the secondary coordinates' response to this window's force change, extrapolated
+            if kn.last_tension is not None:
+                kn.qs0 = kn.qs0 + kn.gf @ (kn.f0 - kn.last_tension)
+            kn.last_tension = kn.f0.copy()
         self.knee_seconds += _time.perf_counter() - start
         return qc, vc
 
