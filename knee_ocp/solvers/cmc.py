@@ -19,7 +19,9 @@ Every control window ``[t, t + T]``:
      the maximum isometric force (muscles) or optimal force, ``s`` the stress-term weight (1 unless
      tasks give error limits).
 
-   Both are dense ProxSuite QPs in scaled forces ``F / F_opt``, allocated once and warm-started.
+   Both are dense ProxSuite QPs in scaled forces ``F / F_opt``, allocated once and updated each
+   window; each solve starts cold (from the previous window's result ProxSuite took 65-80
+   iterations on gait2392, cold 12-43, to the same solutions).
 4. **Excitations from forces**: each muscle's final tendon force is monotonic in its (constant)
    excitation; the excitation that gives the chosen force is root-solved (tolerance 4e-3 N as
    OpenSim's RootSolver). Muscle states over the window are integrated by
@@ -464,8 +466,7 @@ class ComputedMuscleControl:
         s.eps_rel = 0.0
         s.verbose = False
         s.max_iter = 10000
-        # each solve starts cold: warm starts from the previous window's result took 65-80
-        # iterations on gait2392, cold starts 12-43 (the same solutions)
+        # each solve starts cold (module notes)
         self._warm = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         self._initialised = False
         self.data = model.create_data()
