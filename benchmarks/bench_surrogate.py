@@ -94,6 +94,7 @@ def main():
                     help="0: fit the total force; 1: total = medial + lateral (e.g. 0,1)")
     ap.add_argument("--hidden", type=lambda v: tuple(int(h) for h in v.split(",")), default=(64, 64))
     ap.add_argument("--max-iter", type=int, default=3000)
+    ap.add_argument("--mlp-train", type=int, help="fit the MLPs on the first N training samples only (default all)")
     ap.add_argument("--batch", type=int, default=10000, help="poses per batched surrogate evaluation")
     ap.add_argument("--counts", type=lambda v: [int(c) for c in v.split(",")], default=[],
                     help="training-set sizes of a learning curve of the last configuration (e.g. 500,1500)")
@@ -149,8 +150,9 @@ def main():
     for kind, space, split in configs:
         t = time.perf_counter()
         hidden = "x".join(map(str, args.hidden))
+        n_fit = min(train.n, args.mlp_train or train.n) if kind in ("mlp", "kriging-mlp") else train.n
         cached = None if not args.fits else Path(args.fits) / (
-            f"{problem.name.split()[0]}_{kind}_{space}_{int(split)}_n{train.n}_{hidden}_it{args.max_iter}_"
+            f"{problem.name.split()[0]}_{kind}_{space}_{int(split)}_n{n_fit}_{hidden}_it{args.max_iter}_"
             f"{args.weights}_k{args.kriging_points}_t{args.trend_points}{args.trend_kernel}"
             + (f"_c{args.cells}{args.local_kernel}h{args.local_hyper}" if kind == "local-kriging" else "") + ".npz")
         if cached is not None and cached.exists():
@@ -173,7 +175,8 @@ def main():
                                                    features=features[space], split=split,
                                                    trend=fits["mlp", space, split], n_points=args.trend_points)
         else:
-            fits[kind, space, split] = fit_mlp(train, problem.describe(), problem.input_names, hidden=args.hidden,
+            own = train if not args.mlp_train else train.select(np.arange(train.n) < args.mlp_train)
+            fits[kind, space, split] = fit_mlp(own, problem.describe(), problem.input_names, hidden=args.hidden,
                                                max_iter=args.max_iter, features=features[space], split=split,
                                                weights=args.weights)
         print(f"{kind} on {space}{' split' if split else ''}: fit {time.perf_counter() - t:.1f} s", flush=True)

@@ -21,6 +21,9 @@ a kernel of the medial compression alone on 2000 points puts 87 % of the varianc
 moves its test RMSE from 5.37 to 5.36 N): the mean is then the MLP's and the variance one constant. ``fit_kriging`` measures this
 (:func:`sample_correlation`, ``info["uninformative"]``), warns (:class:`UninformativeKrigingWarning`)
 and the adaptive mode refuses such a model. ``n_points`` conditions on a random subset of the samples.
+For thousands of samples, :mod:`~knee_ocp.contact.surrogate.local_kriging` fits a Gaussian process per
+k-means cell of the inputs and blends them (the accuracy of all the samples at the cost of a few hundred
+per pose).
 
 Prediction: mean ``k(u, U) alpha`` with ``alpha = (K + nugget I)^-1 Y``; variance
 ``s2 - k(u, U) (K + nugget I)^-1 k(U, u)`` in standardised units, times each output's scale^2

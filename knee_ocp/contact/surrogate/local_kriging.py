@@ -221,11 +221,13 @@ class LocalKrigingSurrogate(Surrogate):
         s = inv / ca.sum1(inv)
         raw = ca.fmax(s - self.cutoff * ca.sumsqr(s), 0) ** 2
         w = raw / ca.sum1(raw)
-        y = ca.DM.zeros(self.alpha.shape[1], 1)
+        n_out = self.alpha.shape[1]
         arg = ca.MX.sym("u", u.shape[0])
-        for c in range(k):
-            f = ca.Function(f"cell{c}", [arg], [self._cell_mean_ca(c, arg)])
-            y = y + ca.if_else(raw[c] > 0, w[c] * f(u), ca.DM.zeros(self.alpha.shape[1], 1), True)
+        zero = ca.Function("outside", [arg], [ca.DM.zeros(n_out, 1)])
+        y = ca.DM.zeros(n_out, 1)
+        for c in range(k):   # a cell of zero weight is not evaluated (a switch on its weight)
+            cell = ca.Function(f"cell{c}", [arg], [self._cell_mean_ca(c, arg)])
+            y = y + w[c] * ca.Function.if_else(f"if_cell{c}", cell, zero)(raw[c] > 0, u)
         return y
 
     def _cell_mean_ca(self, c, u):
