@@ -22,7 +22,16 @@ in the knee equilibria), equilibrium residuals and iterations, tracking errors (
 largest over the window starts), and per knee the
 contact force of the three methods at CMC6's window starts (peak and mean in BW, RMS difference and
 R² of CMC6 against CMC1 and SO, stance and swing apart; stance where the foot's vertical ground force
-exceeds 20 N).
+exceeds 20 N); then CMC6's forward mode against the quasi-static one at its window starts.
+
+Measured (0-1.05 s, 101 windows each, machine shared by five developers): CMC1 1.42 s per window,
+CMC6 quasi-static 1.52 (knees median 0.25/0.43 deg, max 0.63), CMC6 forward 3.65 s per window (2.40x
+the quasi-static; integration 3.37 s, 217-257 right-hand sides and 4-5 Jacobians per window; all QPs
+solved) but its tracking drifts: knee_angle_r median 1.88 max 4.55 deg, knee_angle_l 0.95 / 3.26,
+subtalar_l 31.5 (from the first window), mtp_l 15.5; its contact against the quasi-static mode's:
+knee_r total mean 3.81 vs 3.03 BW, RMS difference 1.10 BW, knee_l 2.99 vs 2.48, 0.82 BW; tibial
+rotation 1.64/1.63 deg RMS apart (4.2/4.8 max), anterior translation 0.78/0.61 mm
+(``knee_ocp.solvers.cmc6_forward`` notes).
 """
 
 from __future__ import annotations

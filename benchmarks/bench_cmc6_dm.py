@@ -46,6 +46,13 @@ the left leg, driven by reserves only, and the toes least: mtp_l 13.8, ankle_l 7
 Tibiofemoral contact CMC6 peak 2.64 BW (30 % of stance), mean 1.83; SO 2.39 / 1.49; RMSE 0.40 BW,
 R² 0.29 (medial 0.22 BW / 0.71, lateral 0.19 BW / 0.03). SO's equilibria 64/66 converged (at
 2.45-2.46 s, heel strike with the medial compartment unloaded: 0.17-0.23 N left).
+
+CMC6 forward (``--start 2.45 --end 2.51 --forward-windows 2``, machine shared): 80 s per window
+(integration 67 s: 337 right-hand sides and 6 Jacobians per window, each right-hand side evaluating
+DM's 149 ligament bundles and implant contacts) against the quasi-static run's 20 s per window over
+the same two windows; knee_flex_r within 0.37 deg (quasi-static 0.17); tibiofemoral contact at the
+second window start 1038 N against the quasi-static 1147 (-9.5 %), the patella's rotation 2.1 deg
+and tilt 1.4 deg apart, the tibia's within 0.63 deg and 0.06 mm.
 """
 
 from __future__ import annotations

@@ -444,7 +444,6 @@ class _Knee:
         self.dp = 0.0
         self.tau0 = 0.0
         self.f0 = np.zeros(self.cols.size)
-        self.gf = np.zeros((self.s.size, self.cols.size))   # G_F = dq_s/dF (the forward mode's prediction)
         self.history = []   # the linearisation of every recorded window start (static_optimization)
 
     def linearisation(self):
@@ -503,7 +502,6 @@ class _Knee:
         self.qs0, self.qp0 = qc[self.s] + shift, float(qc[self.p])
         self.gp = g[:, 0]
         self.e = c @ g[:, 1:]
-        self.gf = g[:, 1:]
         self.dp = float(j_lc[ns, ns] + c @ self.gp)
         self.tau0 = float((ev.tau_ligaments + sum(ev.tau_contacts, np.zeros(model.n_coordinates)))[self.p] + c @ shift)
         self.f0 = tension

@@ -15,11 +15,9 @@ reactions carried up the leg, the tracking law's accelerations, secondary accele
 on the secondary coordinates, ``K = dr_s/dq_s`` at fixed muscle forces, the knee's response over the
 window is taken as the linearised equilibrium ``q_s = q_s0 - K^-1 r_s + G_p d q_p + G_F d F``, and the
 ligaments' and contacts' load on flexion as ``tau_p0 + C (-K^-1 r_s) + D_p d q_p + E d F``
-(:meth:`~knee_ocp.solvers.cmc6._Knee.condense`). The controls' prediction of the window's end
-(the path lengths the excitations are solved along) moves the secondary coordinates along that
-tangent and by ``G_F`` times the knee muscles' tension change over the last window (extrapolated:
-the patella rides proximally as the quadriceps load up; without it the rectus femoris delivered
-4-5 % less than planned in loading response). The tracked accelerations the QP constrains are
+(:meth:`~knee_ocp.solvers.cmc6._Knee.condense`); the controls' prediction of the window's end (the
+path lengths the excitations are solved along) moves the secondary coordinates along that tangent.
+The tracked accelerations the QP constrains are
 those of the tracked coordinates with the secondary ones following that response (the stated
 option: "linearise the knee's response over the window"). Why not the tracked rows of
 ``M^-1 (R F + tau - b)`` at the window's state: the quadriceps pull only the patella, whose 0.09 kg
@@ -63,17 +61,28 @@ their inertia, gravity and the leg's loads balance), ``converged`` True, ``itera
 Approximations (state them with results): the QP's model of the knee is linear over a window (its
 flexion load ``E d F`` and the tangent ``G_p``) and quasi-static in every secondary direction, the
 plant is neither: the next window's linearisation corrects the first, nothing the second. The
-ligaments have no damping (their Blankevoort springs only) and the contacts none, so the modes
-that the controls' steps at window starts excite ring on, damped only by the muscles'
-force-velocity: the stiff ones by micrometres (tens of newtons of contact force at about 1 kHz),
-the knee's softest, the tibia's axial rotation carrying the foot's inertia, by degrees. On short
-runs from mid stance (``tests/test_cmc6_forward.py``) the knees track within 0.06 degrees and the
-contact stays within 1.3 % of the quasi-static mode's; over the default model's whole gait cycle
-from heel strike (``benchmarks/bench_cmc6.py``) the first window's out-of-balance start (CMC's
-initialisation leaves the left foot accelerating at -1600 rad/s^2 about its subtalar axis) swings the
-left tibia's rotation by 2 degrees in 10 ms, the QP (which holds it quasi-static) does not see it
-coming, the left subtalar joint drifts by up to 31 degrees and the knees by up to 4.5 degrees: the
-forward mode is not yet fit for whole gait cycles.
+ligaments have no damping (their Blankevoort springs only; OpenSim's default damping, 0.003 N s per
+unit strain, would be negligible) and the contacts none, so the modes that the controls' steps at
+window starts excite ring on, damped only by the muscles' force-velocity: the stiff ones by
+micrometres (tens of newtons of contact force at about 1 kHz), the knee's softest, the tibia's axial
+rotation carrying the foot's inertia, by degrees, which moves the hamstrings' and quadriceps' paths
+by tenths of a millimetre and their tendon forces 5-10 % off the plan.
+
+Measured. Short runs from mid stance (``tests/test_cmc6_forward.py``, 0.43-0.46 s): knees within
+0.06 degrees, contact within 1.3 % (compartments 3.3 % of the total) of the quasi-static mode's,
+secondary coordinates within 0.31 mm and 0.98 degrees (tibial rotation) of it. Over the default
+model's whole gait cycle (``benchmarks/bench_cmc6.py``, 0-1.05 s, 101 windows, all QPs solved) the
+forward mode does **not** yet track as the quasi-static mode does: knee flexion median 1.9/1.0
+degrees (right/left; 4.6/3.3 at most) against 0.25/0.43; the first window's out-of-balance start
+(CMC's initialisation leaves the left foot accelerating at -1600 rad/s^2 about its subtalar axis)
+swings the left tibia's rotation by 2 degrees in 10 ms and the left subtalar joint drifts by up to 31
+degrees; the tibiofemoral contact at the quasi-static window starts is 1.10/0.82 BW RMS apart
+(36/33 % of the quasi-static mean, higher on average), tibial rotation 1.6 degrees RMS apart. 3.7 s
+per window (2.4 times the quasi-static mode's 1.5 s; 220-260 right-hand sides and 4-5 Jacobians
+per window). From mid stance (0.40-0.70 s) knee flexion drifts to 5 degrees by late stance. An
+extrapolation of the patella's response to the force change over the window into the controls'
+prediction (tried) helped from mid stance (3.8 degrees at most) and made the whole cycle worse (11
+degrees): not kept.
 """
 
 from __future__ import annotations
@@ -127,7 +136,6 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
             kn.sim_data = kn.knee.create_data()     # the right-hand side's (the planner keeps kn.kdata)
             kn.jac_data = kn.ext.create_data()
             kn.sim_cols = np.array([self.free_pos[int(c)] for c in np.concatenate([kn.s, [kn.p]])], int)
-            kn.last_tension = None   # the knee muscles' tensions at the last window start
         self.secondary = np.concatenate([kn.s for kn in self.knees])
         self.secondary_pos = np.array([self.free_pos[int(c)] for c in self.secondary], int)
         rows = [model.independent.index(c) for c in self.free]
@@ -180,10 +188,6 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
             ev = evaluate_knee(kn.ext, kn.kdata, qc, kn.loads)
             kn.condense(qc, tension, self.settings, ev=ev, residual=ev.tau[kn.s])
             kn.tendons.springs = True
-        for kn in self.knees:   # the secondary coordinates' response to this window's force change, extrapolated
-            if kn.last_tension is not None:
-                kn.qs0 = kn.qs0 + kn.gf @ (kn.f0 - kn.last_tension)
-            kn.last_tension = kn.f0.copy()
         self.knee_seconds += _time.perf_counter() - start
         return qc, vc
 
