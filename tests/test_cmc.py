@@ -354,6 +354,30 @@ def test_forward_integration_at_nodes_equals_the_full_right_hand_side(paths, run
     assert statement["max_node_mismatch"] <= statement["node_tolerance"]
 
 
+def test_stiff_window_integration_by_radau_equals_the_full_right_hand_side(paths, run, monkeypatch):
+    """The node integration's Radau passes (stiff windows; forced here on a window of the run by a
+    zero stiffness threshold) end where RK45 with the full right-hand side at a 1000x tighter
+    tolerance ends, as closely as RK45 with the full right-hand side at the setup's tolerance does
+    (the same floors as the RK45 passes' test)."""
+    from knee_ocp.solvers import cmc as cmc_module
+
+    cmc, t, qc, vc, states, u_prev, u_new = _window_problem(paths, run)
+    grid = t + 0.001 * np.arange(10)
+    out = {}
+    monkeypatch.setattr(cmc_module, "_RADAU_STIFFNESS", 0.0)
+    for method, scale in (("RK45-nodes", 1.0), ("RK45", 1.0), ("RK45", 1e-3)):
+        cmc.method, rtol = method, cmc.rtol
+        cmc.rtol = rtol * scale
+        q1, v1, s1, (_, samples) = cmc.simulate(t, t + 0.01, qc, vc, states, u_prev, u_new, grid)
+        cmc.rtol = rtol
+        out[(method, scale)] = (q1, v1, cmc.dynamics.tendon_force(s1.fiber_length, cmc._lengths(q1, v1)[0]), samples)
+    assert cmc.radau_windows == 1 and cmc.node_fallbacks == 0
+    ref = out[("RK45", 1e-3)]
+    fast, full = ([np.abs(a - b).max() for a, b in zip(out[key], ref)] for key in (("RK45-nodes", 1.0), ("RK45", 1.0)))
+    for e_fast, e_full, floor in zip(fast, full, (1e-7, 1e-4, 1e-2, 1e-4)):   # measured: 5e-8, 3e-5, 1e-3, 6e-5
+        assert e_fast <= 3.0 * e_full + floor, (fast, full)
+
+
 def test_resting_fibres_start_the_equilibration_where_it_ends(paths, run):
     """The initialisation starts its 0.2 s equilibrations from fibres at rest (tendon and fibre forces
     balanced: zero fibre speed) instead of the rigid-tendon lengths; both starts end at the same

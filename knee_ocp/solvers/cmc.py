@@ -85,6 +85,7 @@ _ROOT_TOLERANCE = 4e-3  # N, OpenSim's RootSolver tolerance
 _NODES = np.linspace(0.0, 1.0, 5)  # where the forward integration evaluates the multibody terms (of the window)
 _NODE_TOLERANCE = 1e-4  # rad or m: how close the integrated trajectory must pass to the nodes
 _MAX_PASSES = 4
+_RADAU_STIFFNESS = 100.0  # windows with max |d(fibre speed)/d(fibre length)| T above it: Radau, not RK45
 _LOAD_SAMPLES = 81  # external loads sampled per window (then linear in time)
 _ROOT_ITERATIONS = 5  # integrations per window after the grid's at most; the residual left is reported
 _GRID = np.linspace(0.0, 1.0, 2)  # excitations integrated for the force bounds (fractions of the range)
@@ -430,6 +431,7 @@ class ComputedMuscleControl:
         self.rhs_evaluations = 0
         self.node_deviation = self.node_mismatch = 0.0   # "RK45-nodes": the largest over the windows
         self.node_fallbacks = 0
+        self.radau_windows = 0   # "RK45-nodes": windows stiff enough for Radau
         self.planned_acceleration = None   # (time, accelerations of the free coordinates) the last controls aim at
         self.loads = None if loads is None else _LoadSplines(model, loads)
         self.nm = actuators.n_muscles
@@ -932,7 +934,14 @@ class ComputedMuscleControl:
         ringing), or the passes did not converge, the window is integrated again by the reference
         (``node_fallbacks``). External loads are sampled exactly in time (``_LOAD_SAMPLES`` per
         window, linear between: centres of pressure are not smooth) through their joints' Jacobians
-        at the nodes; a load not given in ground sends the window to the reference."""
+        at the nodes; a load not given in ground sends the window to the reference.
+
+        Stiff windows: RK45's steps are held to about ``3.3 / rho``, ``rho`` the largest ``|d(fibre
+        speed)/d(fibre length)|`` (muscles at low activation carrying passive or eccentric force:
+        on gait2392 ``rho T`` runs from 50 to 640 over 0.5-1.0 s and RK45 took about 2.7 ``rho T``
+        right-hand sides per pass). Where ``rho T`` at the window start exceeds
+        ``_RADAU_STIFFNESS`` (100) the passes are integrated by :func:`_radau_pass` instead (12-24
+        steps per pass in those windows), and a fallback window by SciPy's BDF with the Jacobian."""
         nf, nm = len(self.free), self.nm
         template = qc.copy()
         dyn = self.dynamics
@@ -976,6 +985,13 @@ class ComputedMuscleControl:
         y0 = np.concatenate([q0, v0, states.activation, states.fiber_length])
         first = node_terms(t0, q0, v0)
         force0 = dyn.tendon_force(states.fiber_length, first[0], states.activation, first[1])
+        # stiff windows (fibres whose speed changes fast with their length: RK45 is then held to
+        # steps of about 3.3 / rho) by Radau instead
+        radau = False
+        if self.muscle_integrator is not None and self.muscle_integrator.supports(states.activation, u[None, :]):
+            rho = float(np.abs(dyn.fiber_velocity_slopes(states.activation, states.fiber_length, first[0])[1]).max())
+            radau = rho * span > _RADAU_STIFFNESS
+            self.radau_windows += radau
         other0 = u_prev[nm:] * self.f_scale_other
         acc0 = first[3] @ force0 + first[4] @ other0 - first[5] + first[6] @ wrenches[:, 0].ravel()
         # first nodes: the desired trajectory carried by the start's errors (CMC tracks its
@@ -1042,7 +1058,10 @@ class ComputedMuscleControl:
                     forcing = np.concatenate([ft, other0 + s * dother, [1.0]])
                 return np.concatenate([y[nf:2 * nf], np.tensordot(sp, acc_poly, 1) @ forcing, adot, lmdot])
 
-            sol = solve_ivp(rhs, (t0, t1), y0, method="RK45", rtol=self.rtol, atol=atol, t_eval=want)
+            sol = _radau_pass(self, t0, span, y0, coefficients, parts, shapes, wrenches, u_prev, u_new, want,
+                              atol) if radau else None
+            if sol is None:   # RK45 (or Radau took too many steps)
+                sol = solve_ivp(rhs, (t0, t1), y0, method="RK45", rtol=self.rtol, atol=atol, t_eval=want)
             if not sol.success:
                 raise RuntimeError(f"forward integration failed at t = {t0:g}: {sol.message}")
             q_int, v_int = sol.y[:nf, node_at].T, sol.y[nf:2 * nf, node_at].T
@@ -1067,7 +1086,8 @@ class ComputedMuscleControl:
         if deviation > _NODE_TOLERANCE or mismatch > _NODE_TOLERANCE:
             # fast motion between the nodes (or no convergence): the reference integration instead
             self.node_fallbacks += 1
-            return self._simulate_scipy(t0, t1, qc, vc, states, u_prev, u_new, t_eval, method="RK45")
+            return self._simulate_scipy(t0, t1, qc, vc, states, u_prev, u_new, t_eval,
+                                        method="BDF" if radau else "RK45")
         keep = np.isin(want, times)
         end = sol.y[:, -1]
         q_end, v_end = self._full(end[:nf], end[nf:2 * nf], template)
@@ -1146,7 +1166,8 @@ class ComputedMuscleControl:
         if self.method == "RK45-nodes":
             out.update(nodes_per_window=int(len(_NODES)), node_tolerance=_NODE_TOLERANCE, max_passes=_MAX_PASSES,
                        max_node_deviation=float(self.node_deviation), max_node_mismatch=float(self.node_mismatch),
-                       windows_integrated_with_full_terms=int(self.node_fallbacks))
+                       windows_integrated_with_full_terms=int(self.node_fallbacks),
+                       stiff_windows_by_radau=int(self.radau_windows), radau_stiffness=_RADAU_STIFFNESS)
         if self.muscle_method == "Radau-muscles" and self.muscle_integrator is not None:
             mi = self.muscle_integrator
             out["muscle_predictor"] = {
@@ -1287,6 +1308,183 @@ def _hermite_root(x_a, x_b, e_a, e_b, d_a, d_b):
             slope = (6 * s2 - 6 * s) * (e_a - e_b) + (3 * s2 - 4 * s + 1) * ma + (3 * s2 - 2 * s) * mb
             s = np.where(ok & (slope > 0.0), np.clip(s - value / np.where(slope > 0.0, slope, 1.0), 0.0, 1.0), s)
     return x_a + s * w
+
+
+class _Solution:
+    """What :func:`_radau_pass` returns (the fields of ``solve_ivp``'s result that CMC reads)."""
+
+    def __init__(self, t, y, steps):
+        self.t, self.y, self.nfev, self.success, self.message = t, y, 0, True, ""
+        self.steps = steps
+
+
+def _collocation_weights(theta):
+    """Weights (len(theta), 3) of a Radau step's stage increments ``Z`` giving its collocation
+    polynomial at fractions ``theta`` of the step (values 0, Z_1, Z_2, Z_3 at 0, c_1, c_2, 1)."""
+    from knee_ocp.muscles.integrator import _C
+
+    nodes = np.concatenate([[0.0], _C])
+    theta = np.atleast_1d(np.asarray(theta, float))
+    out = np.ones((theta.size, 3))
+    for j in range(1, 4):
+        for m in range(4):
+            if m != j:
+                out[:, j - 1] *= (theta - nodes[m]) / (nodes[j] - nodes[m])
+    return out
+
+
+def _radau_pass(cmc, t0, span, y0, coefficients, parts, shapes, wrenches, u_prev, u_new, want, atol):
+    """One pass of the node integration (:meth:`ComputedMuscleControl._simulate_nodes`) by Radau IIA
+    of order 5 on the coupled coordinates, speeds and fibre lengths, activations exact (stiff
+    windows: module notes of :mod:`knee_ocp.solvers.cmc`).
+
+    The right-hand side is the node integration's: the multibody terms interpolated in time, the
+    path lengths to first order in the distance from the nodes' trajectory, ``l_mt = L(t) + D(t) (q
+    - Q(t))``. The external loads' motion is integrated apart: their accelerations ``M^-1 J^T w(t)``
+    are piecewise linear in time (sampled exactly) and independent of the state, so ``q = q~ +
+    q_w(t)`` with ``q_w`` integrated exactly and the steps see only the smooth rest. Each step
+    solves the collocation equations by a simplified Newton iteration whose matrix has every stage's
+    own fibre slopes: the fibre corrections are eliminated per muscle (3 x 3 across the stages,
+    :class:`~knee_ocp.muscles.integrator._StageMatrix`), leaving one dense system of ``3 n_free``
+    coordinate corrections; speeds follow. Error estimate and step control as Hairer & Wanner's
+    Radau5 (its ``(mu/h - J)^-1`` eliminated the same way), RMS norm with the node integration's
+    ``atol`` and ``rtol``; samples at ``want`` from the steps' collocation polynomials. Returns None
+    after 500 steps."""
+    from scipy.linalg import lu_factor, lu_solve
+
+    from knee_ocp.muscles.integrator import _A_INV, _C, _E, _MU_REAL, ActivationPath, _extrapolation, _StageMatrix
+
+    nf, nm = len(cmc.free), cmc.nm
+    dyn = cmc.dynamics
+    slopes = dyn.fiber_velocity_slopes
+    act = ActivationPath(y0[2 * nf:2 * nf + nm], u_new[:nm], dyn.t_act, dyn.t_deact)
+    powers = np.arange(coefficients.shape[0])
+    n_loads = wrenches.shape[0]
+    samples = wrenches.shape[1]
+    step_w = span / (samples - 1)
+    other0, dother = u_prev[nm:] * cmc.f_scale_other, (u_new[nm:] - u_prev[nm:]) * cmc.f_scale_other
+    rtol = cmc.rtol
+    b = _A_INV
+    eye = np.eye(nf)
+
+    def terms(times):
+        x = (((times - t0) / span)[:, None] ** powers) @ coefficients
+        return [x[:, p].reshape((len(times),) + z) for p, z in zip(parts, shapes)]
+
+    if n_loads:
+        e_fine = terms(t0 + step_w * np.arange(samples))[6]
+        a_w = np.einsum("sfk,sk->sf", e_fine, np.transpose(wrenches, (1, 0, 2)).reshape(samples, -1))
+        jump = np.diff(a_w, axis=0)
+        v_w = np.vstack([np.zeros(nf), np.cumsum(step_w * (a_w[:-1] + 0.5 * jump), axis=0)])
+        q_w = np.vstack([np.zeros(nf), np.cumsum(step_w * v_w[:-1] + step_w ** 2 * (0.5 * a_w[:-1] + jump / 6.0),
+                                                 axis=0)])
+
+    def load_motion(times):
+        """``(q_w, v_w)`` at ``times``, (len(times), n_free) each."""
+        if not n_loads:
+            return 0.0, 0.0
+        f = np.clip((np.asarray(times, float) - t0) / step_w, 0.0, samples - 1.000001)
+        i = f.astype(int)
+        x = (f - i)[:, None] * step_w
+        a, slope = a_w[i], jump[i] / step_w
+        return (q_w[i] + v_w[i] * x + 0.5 * a * x * x + slope * x ** 3 / 6.0,
+                v_w[i] + a * x + 0.5 * slope * x * x)
+
+    def evaluate(times, x, tm, a, qw):
+        """Derivatives of ``x = (q~, v~, l_m)`` (k, 2 n_free + n_muscles) at ``times`` and the fibre
+        and tendon slopes (``tm``: the interpolated terms, ``a``: activations, ``qw``: the loads'
+        coordinates there)."""
+        lmt_n, _, dl, a_m, a_o, c, _, qq, _ = tm
+        lmt = lmt_n + np.einsum("smf,sf->sm", dl, x[:, :nf] + qw - qq)
+        g, gl, _, glmt, force, f_lm, f_lmt = slopes(a, x[:, 2 * nf:], lmt)
+        s = (times - t0) / span
+        acc = np.einsum("sfm,sm->sf", a_m, force) + np.einsum("sfo,so->sf", a_o, other0 + s[:, None] * dother) - c
+        return np.concatenate([x[:, nf:2 * nf], acc, g], axis=1), (gl, glmt, f_lm, f_lmt)
+
+    nx = 2 * nf + nm
+    x = np.concatenate([y0[:2 * nf], y0[2 * nf + nm:]])
+    atol_x = np.concatenate([atol[:2 * nf], atol[2 * nf + nm:]])
+    start = np.array([t0])
+    f0 = evaluate(start, x[None], terms(start), act.a0[None], load_motion(start)[0])[0][0]
+    t, t1 = t0, t0 + span
+    h = min(getattr(cmc, "_radau_first_step", None) or span / 10.0, span)
+    want = np.asarray(want, float)
+    done = np.abs(want - t0) < 1e-12
+    out = np.empty((y0.size, want.size))
+    out[:, done] = y0[:, None]
+    z_last, h_last, steps, first = None, None, 0, None
+    while t < t1 - 1e-12:
+        if steps > 500:
+            return None
+        h = min(h, t1 - t)
+        if t + h > t1 - 1e-9 * span:
+            h = t1 - t
+        times = t + _C * h
+        tm = terms(times)
+        a_stage = act((times - t0)[:, None])
+        qw_stage = load_motion(times)[0]
+        z = np.zeros((3, nx)) if z_last is None else _extrapolation(h / h_last) @ z_last
+        bh = b / h
+        scale = atol_x + rtol * np.abs(x)
+        converged = False
+        for iteration in range(7):
+            g, (gl, glmt, f_lm, f_lmt) = evaluate(times, x + z, tm, a_stage, qw_stage)
+            r = g - bh @ z
+            rq, rv, rl = r[:, :nf], r[:, nf:2 * nf], r[:, 2 * nf:]
+            if iteration == 0:   # the Newton matrix of this step (its first iterate's slopes)
+                muscles = _StageMatrix(h, gl)
+                inv = np.array([[muscles.c[3 * k + i] for k in range(3)] for i in range(3)]) * muscles.inv_det
+                kappa = f_lm[:, None, :] * inv * glmt[None, :, :]
+                kappa[[0, 1, 2], [0, 1, 2]] += f_lmt
+                dl_mid, a_mid = tm[2][1], tm[3][1]
+                coupling = (a_mid[None, None] * kappa[:, :, None, :]) @ dl_mid   # (3, 3, nf, nf)
+                big = np.kron(bh @ bh, eye) - coupling.transpose(0, 2, 1, 3).reshape(3 * nf, 3 * nf)
+                lu = lu_factor(big, check_finite=False)
+                fl_fix, glmt_fix = f_lm, glmt
+            ml = muscles.solve(rl)
+            rhs_q = rv + bh @ rq + (fl_fix * ml) @ a_mid.T
+            dq = lu_solve(lu, rhs_q.ravel(), check_finite=False).reshape(3, nf)
+            dz = np.concatenate([dq, bh @ dq - rq, muscles.solve(rl + glmt_fix * (dq @ dl_mid.T))], axis=1)
+            z = z + dz
+            if np.sqrt(np.mean((dz / scale) ** 2)) < 3e-2:
+                converged = True
+                break
+        if not converged:
+            h *= 0.3
+            continue
+        # error estimate: (mu/h - J)^-1 (f(y_n) + E Z / h), J with the step's last-stage slopes
+        r = f0 + (_E @ z) / h
+        mu = _MU_REAL / h
+        rq, rv, rl = r[:nf], r[nf:2 * nf], r[2 * nf:]
+        denom = mu - gl[2]
+        a3, d3 = tm[3][2], tm[2][2]
+        reduced = mu * mu * eye - (a3 * (f_lmt[2] + f_lm[2] * glmt[2] / denom)) @ d3
+        eq = np.linalg.solve(reduced, rv + mu * rq + a3 @ (f_lm[2] * rl / denom))
+        err = np.concatenate([eq, mu * eq - rq, (rl + glmt[2] * (d3 @ eq)) / denom])
+        x_new = x + z[2]
+        scale = atol_x + rtol * np.maximum(np.abs(x), np.abs(x_new))
+        norm = float(np.sqrt(np.sum((err / scale) ** 2) / (nx + nm)))   # (activations: no error)
+        if norm > 1.0:
+            h *= max(0.2, 0.9 * norm ** -0.25)
+            continue
+        inside = ~done & (want <= t + h + 1e-12)   # samples in (t, t + h]
+        if inside.any():
+            vals = x[None, :] + _collocation_weights((want[inside] - t) / h) @ z
+            qw, vw = load_motion(want[inside])
+            out[:nf, inside] = (vals[:, :nf] + qw).T
+            out[nf:2 * nf, inside] = (vals[:, nf:2 * nf] + vw).T
+            out[2 * nf:2 * nf + nm, inside] = act((want[inside] - t0)[:, None]).T
+            out[2 * nf + nm:, inside] = vals[:, 2 * nf:].T
+            done |= inside
+        first = h if first is None else first
+        steps += 1
+        t += h
+        x = x_new
+        f0 = g[2]
+        z_last, h_last = z, h
+        h *= min(3.0, max(0.2, 0.9 * norm ** -0.25)) if norm > 0 else 3.0
+    cmc._radau_first_step = first
+    return _Solution(want, out, steps)
 
 
 class _Path:
