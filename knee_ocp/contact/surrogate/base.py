@@ -138,12 +138,18 @@ class Surrogate:
         function), against accuracy goals of 10 N and 0.3 N m."""
         if precision not in ("double", "single"):
             raise InputError(f"unknown precision {precision!r}", fix="use 'double' or 'single'")
+        x, z, u = self.model_inputs(x, check_range)
+        single = precision == "single"
+        return self._finish(self._predict_unit(u, single), x, z, single)
+
+    def model_inputs(self, x, check_range: bool = True):
+        """Checked inputs x (n, 6) (range warning with ``check_range``), their features z and the scaled
+        model inputs u."""
         x = self._check(x)
         if check_range:
             self.warn_range(x)
         z = self.features(x)
-        single = precision == "single"
-        return self._finish(self._predict_unit(self.to_model(x, z), single), x, z, single)
+        return x, z, self.to_model(x, z)
 
     def casadi_function(self, name: str | None = None, jacobian: bool = False):
         """``ca.Function(name, [x (6,)], [y (n_outputs,)])``, or ``[y, dy/dx (n_outputs, 6)]`` with

@@ -79,11 +79,7 @@ class KrigingSurrogate(Surrogate):
 
     def predict_std(self, x, check_range: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Mean and predictive standard deviation, both (n, n_outputs), in output units."""
-        x = self._check(x)
-        if check_range:
-            self.warn_range(x)
-        z = self.features(x)
-        u = self.to_model(x, z)
+        x, z, u = self.model_inputs(x, check_range)
         mean = self._finish(self._predict_unit(u), x, z)
         ks = kernel_matrix(u / self.length_scales, self._b, self.signal, self.kernel)
         v = solve_triangular(self.cholesky(), ks.T, lower=True, check_finite=False)

@@ -178,11 +178,7 @@ class LocalKrigingSurrogate(Surrogate):
 
     def predict_std(self, x, check_range: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Mean and predictive standard deviation (the blend's mixture variance), both (n, n_outputs)."""
-        x = self._check(x)
-        if check_range:
-            self.warn_range(x)
-        z = self.features(x)
-        u = self.to_model(x, z)
+        x, z, u = self.model_inputs(x, check_range)
         w = self.weights(u)
         m1 = np.zeros((len(u), self.alpha.shape[1]))
         m2 = np.zeros_like(m1)
