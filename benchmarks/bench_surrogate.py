@@ -41,6 +41,20 @@ held-out; "/f32": ``predict(precision="single")``, same accuracy to the printed 
     1849x, /f32 3545x, kriging-mlp 1189x / 1797x, kriging 93x; DM EF 4.90 ms, mlp 2194x, /f32 3710x,
     kriging-mlp 1628x / 2524x, kriging 336x.
     (session 4, same DM command: mlp Fy 9.13 N, 998-1280x; 96x96 on 3x10^4 samples: Fy 8.83 N, 1386x)
+Local Kriging (session 6, load 4-6: EF 4.3 ms default, 2.6 ms DM in those runs; the 4x10^4-sample
+designs in --out, MLPs on their first 10^4 samples):
+
+    --implant default --n-train 40000 --kinds mlp,local-kriging,kriging --hidden 64,64 --max-iter 6000
+    --mlp-train 10000 --cells 100 --inputs pose --workers 1
+      mlp            Fy 5.39 N, Mx 0.139 N m, 1807x, /f32 3359x
+      local-kriging  Fy 8.55 N, Mx 0.234 N m: goals met; 41x; CasADi + Jacobian 12 ms; fit 715 s
+      kriging        (1500 samples) Fy 58.9 N, Mx 1.26 N m, 101x
+    the same with --n-train 10000 --cells 25 --kinds local-kriging (the 10^4 design above): Fy 19.8 N,
+      Mx 0.445 N m, 90x
+    --implant dm, same, --hidden 128,128 --max-iter 4000
+      mlp            Fy 8.48 N, Mx 0.247 N m, 1364x, /f32 2261x; fit 961 s
+      local-kriging  Fy 32.0 N, Mx 0.79 N m: NOT met; 135x; CasADi + Jacobian 0.58 ms; fit 870 s
+      kriging        (1500 samples) Fy 180 N, Mx 4.25 N m, 199x
 Re-time without refitting: add ``--fits DIR`` (fitted models are saved there and loaded next time).
 (A sample folder given with --out may hold other designs: only this run's design is fitted.)
 """

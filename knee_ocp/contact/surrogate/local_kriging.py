@@ -26,10 +26,14 @@ weight is zero is not evaluated, there or in NumPy), and the predictive variance
 is answered by the few cells around it (2 to 3 on average on gait designs), so the cost per pose is
 that of a few hundred kernel evaluations, whatever the number of samples.
 
-Measured (default implant, pose inputs, 10^4 motion samples, 20 cells of about 1500 samples, linear
-mean; held-out gait poses): compression RMSE 14.2 N, Mx 0.33 N m, against 57 N and 1.24 N m for one
-Gaussian process on 1500 samples; the figures for the benchmark's settings are in
-``benchmarks/bench_surrogate.py``.
+Measured (benchmarks/bench_surrogate.py, pose inputs, motion designs along gait, 300 held-out gait
+poses; 100 cells for 4x10^4 samples, linear mean, Matern 5/2): default implant, compression RMSE 8.55 N
+and Mx 0.234 N m with 4x10^4 samples (19.8 N, 0.445 N m with 10^4 in 25 cells; one Gaussian process on
+1500 samples: 58.9 N, 1.26 N m); JAM DM implant, 32 N and 0.79 N m with 4x10^4 samples (one Gaussian
+process on 1500: 180 N, 4.25 N m). On DM 16 of the 100 cells' likelihoods first went to the noise
+optimum and were refitted. A pose costs 2 cells of about 1400 samples: 40 to 135 times faster than the
+elastic foundation, not the thousand times of the MLP; one CasADi evaluation with its Jacobian takes
+milliseconds (about 10 us of CasADi's virtual machine per training sample and active cell).
 """
 
 from __future__ import annotations
