@@ -13,6 +13,23 @@ while); OpenSim: ``CMCTool.run()`` once, timed inside its own process (its setup
 read before). Printed: seconds per window, the ratio, the load average before and after, the
 tracking errors, residual and reserve use of both runs, and the R^2 of knee_ocp's muscle forces
 against OpenSim's for the 20 largest.
+
+Measured (session 6, this machine shared with other developers; ``load`` is the 1-minute load
+average before the run):
+
+- ``--end 0.6`` (6 windows), load 1.5: OpenSim 43.07 s (7.18 s per window), knee_ocp 1.32 s
+  (median of 1.04-1.47 s; 0.221 s per window including the 0.03 s initialisation), 32.5x; at
+  load 2.6 62.6x (OpenSim 69.0 s, knee_ocp 1.10 s), at load 6.0 32.2x: the ratio moves with the
+  machine's load. knee_ocp alone at load 1.6: 0.85-0.89 s (0.99 s with RK45 in the stiff
+  windows too). Session 5 (quiet): OpenSim 40.90 s, knee_ocp 1.30 s, 31.6x.
+- ``--end 1.0`` (46 windows, 29 of them stiff enough for the Radau passes), load 4.3: OpenSim
+  276.3 s (6.01 s per window), knee_ocp 9.80 s (0.213 s per window), 28.2x; before the Radau
+  passes 13.01 s, 21.7x. The forward integration takes 2/3 of knee_ocp's time there (RK45 is
+  held by the fibres' stiffness in 0.66-0.85 s: up to 1560 right-hand sides per pass).
+- Quality, the same in every run: max |pErr| 0.0062 rad (OpenSim 0.0225) over 0.5-0.6 s and
+  0.0203 (0.5081) over 0.5-1.0 s; largest residual 10.22 (10.29) and 28.92 (28.81), reserve
+  3.41 (3.38) and 31.85 (34.60) N m; R^2 of the 20 largest muscle forces median 0.956 and
+  0.995 (min 0.978).
 """
 
 from __future__ import annotations

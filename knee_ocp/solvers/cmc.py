@@ -44,7 +44,10 @@ Every control window ``[t, t + T]``:
    ``_NODE_TOLERANCE`` = 1e-4 (rad or m) of, and the tendon lengths corrected to first order
    between (:meth:`ComputedMuscleControl._simulate_nodes`); a window whose accelerations between two
    nodes miss the full right-hand side's by more than ``_NODE_TOLERANCE / T^2`` is integrated again
-   with the full right-hand side (counted in the summary). Any other ``method`` is ``solve_ivp``'s
+   with the full right-hand side (counted in the summary). Stiff windows (fibres whose speed
+   changes fast with their length, ``max |dv/dl_m| T > 100``: RK45 would need hundreds to
+   thousands of right-hand sides) are integrated on the same nodes by Radau IIA (:func:`_radau_pass`)
+   and, should they fall back, by BDF with the Jacobian. Any other ``method`` is ``solve_ivp``'s
    with the full right-hand side at every evaluation (the reference; the implicit methods get a
    Jacobian of the fibre states and their coupling to the multibody states).
 
@@ -405,7 +408,8 @@ class ComputedMuscleControl:
     rtol : float
         Relative tolerance of the forward integration (absolute: ``rtol * 1e-2`` on every state).
     method : str
-        Forward integration: "RK45-nodes" (RK45 with the multibody terms at nodes, module notes), or
+        Forward integration: "RK45-nodes" (RK45 with the multibody terms at nodes, Radau IIA in
+        stiff windows, module notes), or
         a ``solve_ivp`` method with the full right-hand side ("RK45"; "BDF", "Radau", "LSODA" take
         the Jacobian of :meth:`simulate`; on gait2392 none beat RK45, the windows being too short for
         the implicit methods' start-up).
