@@ -22,9 +22,10 @@ average before the run):
   load 2.6 62.6x (OpenSim 69.0 s, knee_ocp 1.10 s), at load 6.0 32.2x: the ratio moves with the
   machine's load. knee_ocp alone at load 1.6: 0.85-0.89 s (0.99 s with RK45 in the stiff
   windows too). Session 5 (quiet): OpenSim 40.90 s, knee_ocp 1.30 s, 31.6x.
-- ``--end 1.0`` (46 windows, 29 of them stiff enough for the Radau passes), load 4.3: OpenSim
-  276.3 s (6.01 s per window), knee_ocp 9.80 s (0.213 s per window), 28.2x; before the Radau
-  passes 13.01 s, 21.7x. The forward integration takes 2/3 of knee_ocp's time there (RK45 is
+- ``--end 1.0`` (46 windows, 29 of them stiff enough for the Radau passes), load 1.25: OpenSim
+  181.4 s (3.94 s per window), knee_ocp 6.39 s (0.139 s per window; forward integration 4.01 s,
+  QP 0.21 s), 28.4x; at load 4.3 276.3 s against 9.80 s, 28.2x; before the Radau passes (load
+  5.1) 281.8 s against 13.01 s, 21.7x. The forward integration takes 2/3 of knee_ocp's time there (RK45 is
   held by the fibres' stiffness in 0.66-0.85 s: up to 1560 right-hand sides per pass).
 - Quality, the same in every run: max |pErr| 0.0062 rad (OpenSim 0.0225) over 0.5-0.6 s and
   0.0203 (0.5081) over 0.5-1.0 s; largest residual 10.22 (10.29) and 28.92 (28.81), reserve
