@@ -97,6 +97,8 @@ def main():
     ap.add_argument("--kriging-points", type=int, default=1500)
     ap.add_argument("--cells", type=int, help="local-kriging: k-means cells (default: training samples / 400)")
     ap.add_argument("--local-kernel", choices=("matern52", "rbf"), default="matern52", help="local-kriging kernel")
+    ap.add_argument("--local-mean", choices=("constant", "linear", "quadratic"), default="linear",
+                    help="local-kriging: the cells' regression mean")
     ap.add_argument("--local-hyper", type=int, default=300, help="local-kriging: samples per cell for the "
                                                                  "hyperparameters")
     ap.add_argument("--trend-points", type=int, default=200)
@@ -168,7 +170,8 @@ def main():
         cached = None if not args.fits else Path(args.fits) / (
             f"{problem.name.split()[0]}_{kind}_{space}_{int(split)}_n{n_fit}_{hidden}_it{args.max_iter}_"
             f"{args.weights}_k{args.kriging_points}_t{args.trend_points}{args.trend_kernel}"
-            + (f"_c{args.cells}{args.local_kernel}h{args.local_hyper}" if kind == "local-kriging" else "") + ".npz")
+            + (f"_c{args.cells}{args.local_kernel}h{args.local_hyper}"
+               + ("" if args.local_mean == "linear" else args.local_mean) if kind == "local-kriging" else "") + ".npz")
         if cached is not None and cached.exists():
             fits[kind, space, split] = load_surrogate(cached)   # (a kriging-mlp file holds its trend)
             print(f"{kind} on {space}{' split' if split else ''}: loaded {cached}", flush=True)
@@ -180,6 +183,7 @@ def main():
         elif kind == "local-kriging":
             fits[kind, space, split] = fit_local_kriging(
                 train, problem.describe(), problem.input_names, cells=args.cells, kernel=args.local_kernel,
+                mean=args.local_mean,
                 n_hyper=args.local_hyper, features=features[space], split=split, workers=max(args.workers, 1),
                 progress=lambda k, n: print(f"\r  local Kriging cell {k}/{n}", end="", flush=True))
             print()
