@@ -483,6 +483,12 @@ class ComputedMuscleControl:
 
     # -- model terms --------------------------------------------------------------------------------
     def _full(self, q_free, v_free, template):
+        """All coordinates and speeds from the integrated ones: :meth:`_assembled`, then the prescribed
+        ones that go with them (:meth:`_predicted`)."""
+        return self._predicted(*self._assembled(q_free, v_free, template))
+
+    def _assembled(self, q_free, v_free, template):
+        """``template`` with the integrated coordinates and speeds put in, coupled coordinates following."""
         qc = template.copy()
         vc = np.zeros(self.model.n_coordinates)
         qc[self.free] = q_free
@@ -490,7 +496,7 @@ class ComputedMuscleControl:
         if self.model.couplers:
             idx = list(self.model.independent)
             qc, vc, _ = self.model.couple(qc[idx], vc[idx], np.zeros(len(idx)))
-        return self._predicted(qc, vc)
+        return qc, vc
 
     def _predicted(self, qc, vc):
         """The prescribed coordinates (and speeds) that go with the integrated ones in ``qc``, ``vc``:

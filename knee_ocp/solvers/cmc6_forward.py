@@ -154,14 +154,9 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
         return self.planner._predicted(qc, vc)
 
     def _full(self, q_free, v_free, template):
-        qc = template.copy()
-        vc = np.zeros(self.model.n_coordinates)
-        qc[self.free] = q_free
-        vc[self.free] = v_free
-        if self.model.couplers:
-            idx = list(self.model.independent)
-            qc, vc, _ = self.model.couple(qc[idx], vc[idx], np.zeros(len(idx)))
-        return qc, vc
+        # every unlocked coordinate is integrated: nothing to prescribe (the planner's prediction is
+        # for the controls' end-of-window state only)
+        return self._assembled(q_free, v_free, template)
 
     def _window_start(self, t, qc, vc, states, window):
         self._starts += 1
