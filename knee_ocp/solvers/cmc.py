@@ -390,6 +390,22 @@ def _block_jacobian(daa, dla, dll, offset, size=None):
     return coo_matrix((np.concatenate([daa, dla, dll]), (rows, cols)), shape=(size, size)).tocsc()
 
 
+def integrate_window(rhs, t0, t1, y0, t_eval, method, rtol, atol, jac=None):
+    """``solve_ivp`` over one control window with the output times ``t_eval`` clipped to it and ``t1``
+    always evaluated: (state at t1, (times, states) at t_eval, right-hand-side evaluations)."""
+    t_eval = np.clip(np.asarray(t_eval, float), t0, t1)
+    appended = not np.any(np.abs(t_eval - t1) < 1e-9)
+    times = np.concatenate([t_eval, [t1]]) if appended else t_eval.copy()
+    times[-1] = t1
+    sol = solve_ivp(rhs, (t0, t1), y0, method=method, rtol=rtol, atol=atol, t_eval=times,
+                    **({} if jac is None else {"jac": jac}))
+    if not sol.success:
+        raise RuntimeError(f"forward integration failed at t = {t0:g}: {sol.message}")
+    keep = np.ones(len(sol.t), bool)
+    keep[-1] = not appended
+    return sol.y[:, -1], (sol.t[keep], sol.y[:, keep]), sol.nfev
+
+
 class ComputedMuscleControl:
     """One CMC problem: model, actuators, tasks, control bounds and the QPs, allocated once.
 
@@ -1146,22 +1162,12 @@ class ComputedMuscleControl:
         atol = np.concatenate([np.full(2 * nf, self.rtol * 1e-2), np.full(nm, self.rtol * 1e-2),
                                np.full(nm, self.rtol * 1e-4)])
         start = _time.perf_counter()
-        t_eval = np.clip(np.asarray(t_eval, float), t0, t1)
-        appended = not np.any(np.abs(t_eval - t1) < 1e-9)
-        times = np.concatenate([t_eval, [t1]]) if appended else t_eval.copy()
-        times[-1] = t1
         method = self.method if method is None else method
-        sol = solve_ivp(rhs, (t0, t1), y0, method=method, rtol=self.rtol, atol=atol, t_eval=times,
-                        **({} if method in ("RK45", "DOP853", "RK23") else {"jac": jac}))
-        self.rhs_evaluations += sol.nfev
+        end, samples, nfev = integrate_window(rhs, t0, t1, y0, t_eval, method, self.rtol, atol,
+                                              None if method in ("RK45", "DOP853", "RK23") else jac)
+        self.rhs_evaluations += nfev
         self.integrate_seconds += _time.perf_counter() - start
-        if not sol.success:
-            raise RuntimeError(f"forward integration failed at t = {t0:g}: {sol.message}")
-        end = sol.y[:, -1]
-        keep = np.ones(len(sol.t), bool)
-        keep[-1] = not appended
         q_end, v_end = self._full(end[:nf], end[nf:2 * nf], template)
-        samples = (sol.t[keep], sol.y[:, keep])
         return q_end, v_end, MuscleStates(end[2 * nf:2 * nf + nm].copy(), end[2 * nf + nm:].copy()), samples
 
     def integrator_statement(self, n_windows=0) -> dict:

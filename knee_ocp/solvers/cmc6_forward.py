@@ -93,10 +93,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import solve_ivp
 
 from knee_ocp.knee.equilibrium import EquilibriumSettings, evaluate_knee, knee_jacobian
-from knee_ocp.solvers.cmc import ComputedMuscleControl, MuscleStates
+from knee_ocp.solvers.cmc import ComputedMuscleControl, MuscleStates, integrate_window
 from knee_ocp.solvers.cmc6 import CMC6Result, KneeSeries, QuasiStaticKneeCMC
 
 __all__ = ["ForwardDynamicsKneeCMC"]
@@ -244,20 +243,10 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
         y0 = np.concatenate([qc[self.free], vc[self.free], states.activation, states.fiber_length])
         atol = self.absolute_tolerance()
         start = _time.perf_counter()
-        t_eval = np.clip(np.asarray(t_eval, float), t0, t1)
-        appended = not np.any(np.abs(t_eval - t1) < 1e-9)
-        times = np.concatenate([t_eval, [t1]]) if appended else t_eval.copy()
-        times[-1] = t1
-        sol = solve_ivp(rhs, (t0, t1), y0, method="Radau", rtol=self.rtol, atol=atol, t_eval=times, jac=jac)
+        end, samples, _ = integrate_window(rhs, t0, t1, y0, t_eval, "Radau", self.rtol, atol, jac)   # (rhs counts)
         self.integrate_seconds += _time.perf_counter() - start
-        if not sol.success:
-            raise RuntimeError(f"forward integration failed at t = {t0:g}: {sol.message}")
-        end = sol.y[:, -1]
-        keep = np.ones(len(sol.t), bool)
-        keep[-1] = not appended
         q_end, v_end = self._full(end[:nf], end[nf:2 * nf], template)
-        return q_end, v_end, MuscleStates(end[2 * nf:2 * nf + nm].copy(), end[2 * nf + nm:].copy()), \
-            (sol.t[keep], sol.y[:, keep])
+        return q_end, v_end, MuscleStates(end[2 * nf:2 * nf + nm].copy(), end[2 * nf + nm:].copy()), samples
 
     def jacobian(self, t, y, template, excitation) -> np.ndarray:
         """The Jacobian Radau is given (module notes) at ``t`` and the state ``y = (q_free, v_free,

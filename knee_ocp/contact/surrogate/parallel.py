@@ -22,7 +22,6 @@ import os
 import time
 from dataclasses import dataclass
 
-import numpy as np
 
 from knee_ocp.contact.surrogate.problem import evaluate_poses
 from knee_ocp.contact.surrogate.sampling import Design
