@@ -28,3 +28,16 @@ def random_poses(model, n, seed=0):
         if model.coordinates[i].locked:
             qi[:, k] = model.coordinates[i].default_value
     return np.array([model.couple(x) for x in qi])
+
+
+def write_default_cmc_inputs(out):
+    """The default hinge model and the inputs CMC runs it on, written to ``out``: the normative gait
+    trial's files and the demo's reserve actuators (``paths["reserves"]``)."""
+    from knee_ocp.default_model import build_default_model
+    from knee_ocp.default_model.trial import write_normative_trial
+    from knee_ocp.demo.gait import write_demo_force_set
+
+    hinge = build_default_model()
+    _, paths = write_normative_trial(hinge, out)
+    paths["reserves"] = write_demo_force_set(hinge, out / "reserves.xml")
+    return hinge, paths

@@ -30,14 +30,10 @@ T0, T1 = 0.40, 0.47
 
 @pytest.fixture(scope="module")
 def trial(tmp_path_factory):
-    from knee_ocp.default_model import build_default_model
-    from knee_ocp.default_model.trial import write_normative_trial
-    from knee_ocp.demo.gait import write_demo_force_set
+    from tests.models import write_default_cmc_inputs
 
     out = tmp_path_factory.mktemp("cmc6")
-    hinge = build_default_model()
-    _, paths = write_normative_trial(hinge, out)
-    paths["reserves"] = write_demo_force_set(hinge, out / "reserves.xml")
+    hinge, paths = write_default_cmc_inputs(out)
     return hinge, paths, out
 
 
