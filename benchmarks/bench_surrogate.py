@@ -55,6 +55,9 @@ designs in --out, MLPs on their first 10^4 samples):
       mlp            Fy 8.48 N, Mx 0.247 N m, 1364x, /f32 2261x; fit 961 s
       local-kriging  Fy 32.0 N, Mx 0.79 N m: NOT met; 135x; CasADi + Jacobian 0.58 ms; fit 870 s
       kriging        (1500 samples) Fy 180 N, Mx 4.25 N m, 199x
+    Re-timed on a quiet machine (load 0.7, the same fits through --fits): default EF 1.12 ms, mlp 1789x,
+    /f32 3257x, local-kriging 36x (31 us per pose; CasADi + Jacobian 2.6 ms), kriging 98x; DM EF 2.53 ms,
+    mlp 1277x, /f32 2052x, local-kriging 126x (20 us; CasADi + Jacobian 0.65 ms), kriging 184x.
 Re-time without refitting: add ``--fits DIR`` (fitted models are saved there and loaded next time).
 (A sample folder given with --out may hold other designs: only this run's design is fitted.)
 """
