@@ -601,10 +601,11 @@ class QuasiStaticKneeCMC(ComputedMuscleControl):
                 b[kn.row] -= kn.tau0 + kn.dp * (qc[kn.p] - kn.qp0) - kn.e @ kn.f0
         return r, mass, b, lmt, vmt, f_max
 
-    def _window_start(self, t, qc, vc, states, window):
-        start = _time.perf_counter()
-        qc, vc = self._predicted(qc, vc)   # the warm start (the first: ``start``)
-        # the multibody loads: the accelerations the window's controls aim at, secondary ones zero
+    def window_loads(self, t, qc, vc, window):
+        """What the knees' equilibrium (or linearisation) at a window start takes from the rest of the
+        model: the accelerations the window's controls aim at (the tracking law's ``a*``, desired
+        accelerations elsewhere, secondary ones zero), the external loads at ``t`` and the muscles'
+        path speeds."""
         _, _, _, a_des = self._tracking(t, qc, vc, window)
         ac = np.array(self.desired(t + window, 2), float)
         ac[[task.coordinate for task in self.tasks]] = a_des
@@ -614,6 +615,12 @@ class QuasiStaticKneeCMC(ComputedMuscleControl):
             pin.forwardKinematics(self.model.pinocchio, self.data.pinocchio, self.model.configuration(qc))
             fext = self.loads.at(self.data, t)
         _, vmt = self._lengths(qc, vc)
+        return ac, fext, vmt
+
+    def _window_start(self, t, qc, vc, states, window):
+        start = _time.perf_counter()
+        qc, vc = self._predicted(qc, vc)   # the warm start (the first: ``start``)
+        ac, fext, vmt = self.window_loads(t, qc, vc, window)
         initial = not self._started
         self._started = True
         for kn in self.knees:

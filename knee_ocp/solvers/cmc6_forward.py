@@ -92,7 +92,6 @@ import time as _time
 from types import SimpleNamespace
 
 import numpy as np
-import pinocchio as pin
 
 from knee_ocp.knee.equilibrium import EquilibriumSettings, evaluate_knee, knee_jacobian
 from knee_ocp.solvers.cmc import ComputedMuscleControl, MuscleStates, integrate_window
@@ -164,16 +163,7 @@ class ForwardDynamicsKneeCMC(ComputedMuscleControl):
             # the quasi-static mode's equilibria, the start of the forward simulation
             return self.planner._window_start(t, qc, vc, states, window)
         start = _time.perf_counter()
-        planner = self.planner
-        _, _, _, a_des = planner._tracking(t, qc, vc, window)
-        ac = np.array(self.desired(t + window, 2), float)
-        ac[[task.coordinate for task in self.tasks]] = a_des
-        ac[planner.prescribed] = 0.0
-        fext = None
-        if self.loads is not None:
-            pin.forwardKinematics(self.model.pinocchio, self.data.pinocchio, self.model.configuration(qc))
-            fext = self.loads.at(self.data, t)
-        _, vmt = self._lengths(qc, vc)
+        ac, fext, vmt = self.planner.window_loads(t, qc, vc, window)
         for kn in self.knees:
             kn.tendons.hold(states.fiber_length[kn.cols], states.activation[kn.cols], vmt[kn.cols])
             kn.tendons.springs = True

@@ -66,6 +66,7 @@ class KrigingSurrogate(Surrogate):
             raise ValueError(f"unknown kernel {self.kernel!r}")
         self._b = self.train_u / self.length_scales
         self._b2 = np.einsum("ij,ij->i", self._b, self._b)
+        self._signal_alpha = self.signal * self.alpha   # the prediction's weights, folded once
         self._chol = None
 
     @property
@@ -75,7 +76,7 @@ class KrigingSurrogate(Surrogate):
     def _predict_unit(self, u, single=False):
         # always float64: alpha = (K + nugget I)^-1 Y of a nearly singular K has large terms that cancel
         # (in float32 the DM test fit's compression is off by 200 N); ``single`` reaches the trend only
-        return kernel_times(u / self.length_scales, self._b, self._b2, self.signal * self.alpha, self.kernel)
+        return kernel_times(u / self.length_scales, self._b, self._b2, self._signal_alpha, self.kernel)
 
     def predict_std(self, x, check_range: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Mean and predictive standard deviation, both (n, n_outputs), in output units."""

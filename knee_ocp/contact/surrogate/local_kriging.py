@@ -138,9 +138,7 @@ class LocalKrigingSurrogate(Surrogate):
     # -- blending ----------------------------------------------------------------------------------
     def weights(self, u) -> np.ndarray:
         """Blending weights (n, K) of scaled inputs u (n, k); rows sum to 1, most entries 0."""
-        d = np.einsum("ij,ij->i", u, u)[:, None] + np.einsum("ij,ij->i", self.centres, self.centres)[None, :] \
-            - 2.0 * (u @ self.centres.T)
-        d = np.maximum(d, 0.0) + _TINY
+        d = _squared_distances(u, self.centres) + _TINY
         rho = (d.min(axis=1, keepdims=True) / d) ** self.power   # d_c^-p scaled by the nearest's: in (0, 1]
         s = rho / rho.sum(axis=1, keepdims=True)
         raw = np.maximum(s - self.cutoff * np.einsum("ij,ij->i", s, s)[:, None], 0.0) ** 2
@@ -257,9 +255,10 @@ class LocalKrigingSurrogate(Surrogate):
         us, alphas, offsets = [], [], [0]
         for c in range(self.n_cells):
             u_c = self.train_u[self.cell(c)]
-            targets = self.cholesky(c) @ (self.cholesky(c).T @ self.alpha[self.cell(c)])   # (K + nugget I) alpha
             add = member[:, c]
             if add.any():
+                chol = self.cholesky(c)
+                targets = chol @ (chol.T @ self.alpha[self.cell(c)])   # (K + nugget I) alpha
                 u_c = np.vstack([u_c, u_new[add]])
                 r = (ys_new[add] - mean_basis(u_new[add], self.mean) @ self.beta[c]) / self.res_scale[c]
                 targets = np.vstack([targets, r])
@@ -333,11 +332,16 @@ def _map(fn, tasks, workers, progress, total):
         return [f.result() for f in futures]
 
 
+def _squared_distances(u, centres):
+    """(n, K) squared distances of the rows of u to the centres."""
+    d = np.einsum("ij,ij->i", u, u)[:, None] + np.einsum("ij,ij->i", centres, centres)[None, :] - 2.0 * (u @ centres.T)
+    return np.maximum(d, 0.0)
+
+
 def _members(u, centres, overlap):
     """(n, K) bool: sample i belongs to cell c when its squared distance to centre c is at most
     overlap^2 times its squared distance to the nearest centre."""
-    d = np.einsum("ij,ij->i", u, u)[:, None] + np.einsum("ij,ij->i", centres, centres)[None, :] - 2.0 * (u @ centres.T)
-    d = np.maximum(d, 0.0)
+    d = _squared_distances(u, centres)
     return d <= overlap ** 2 * d.min(axis=1, keepdims=True) + 1e-15
 
 
